@@ -1,0 +1,154 @@
+<!--
+  Khepera I, the robot only (the scene includes it: see arena.xml).
+
+  Units: SI (m, kg, s). docs/khepera.md gives the source of each number and the
+  fidelity it reaches (tools/fidelity.py). Every tunable number of
+  the body lives here; emorl reads the <custom> tables and noise levels from the
+  compiled model, so tuning the robot means editing this file and nothing else.
+
+  Frame: x forward, y left, z up; the body frame sits on the wheel axle, one
+  wheel radius (7.5 mm) above the floor.
+-->
+<mujoco model="khepera">
+  <compiler angle="degree" autolimits="true"/>
+
+  <default>
+    <default class="khepera">
+      <!-- Robot geoms are group 2: the light-occlusion rays skip this group. -->
+      <geom group="2" contype="1" conaffinity="1"/>
+      <default class="chassis">
+        <geom type="cylinder" size="0.0275 0.015" rgba="0.15 0.45 0.2 1" mass="0.058"
+              friction="0.3 0.005 0.0001"/>
+      </default>
+      <default class="wheel">
+        <!-- Rubber tyres: high friction. Armature keeps the tiny wheels stable. -->
+        <geom type="cylinder" size="0.0075 0.0015" euler="90 0 0" rgba="0.1 0.1 0.1 1"
+              mass="0.004" friction="1.0 0.005 0.0001"/>
+        <joint type="hinge" axis="0 1 0" armature="2e-6" damping="1e-7"/>
+      </default>
+      <default class="caster">
+        <!-- Frictionless, non-dragging ball casters: condim 1 with priority 1 makes the
+             caster's frictionless contact win over the floor's friction. -->
+        <geom type="sphere" size="0.003" condim="1" priority="1" mass="0.001"
+              rgba="0.7 0.7 0.7 1"/>
+      </default>
+      <default class="sensor">
+        <!-- Centre ray of an IR emitter/receiver; also the light sensor's axis. -->
+        <site type="box" size="0.002 0.003 0.002" rgba="0.9 0.2 0.2 1" group="4"/>
+      </default>
+      <default class="ray">
+        <!-- Side rays that give each IR sensor its aperture (+-15 degrees). -->
+        <site type="sphere" size="0.0005" rgba="0.9 0.5 0.5 0.5" group="5"/>
+      </default>
+      <default class="wheel_motor">
+        <!-- Velocity servo in Khepera speed units: gear = wheel radius / 8 mm/s, so
+             ctrl u gives a rim speed of 8 mm/s * u. kv sets the servo stiffness
+             (about 10 ms time constant); forcerange caps the torque (gear * force
+             = 3 mN m) so wheels slip on the floor and stall against a wall. -->
+        <velocity gear="0.9375" kv="2.5e-4" ctrlrange="-10 10" forcerange="-0.0032 0.0032"/>
+      </default>
+    </default>
+  </default>
+
+  <custom>
+    <!-- IR proximity: distance (m) from the sensor to the hit point -> counts (0..1023),
+         piecewise linear, Khepera Simulator curve for a flat wall head on. -->
+    <numeric name="ir_table_distance" data="0.0 0.020 0.030 0.040 0.050 0.060"/>
+    <numeric name="ir_table_counts" data="1023 1023 770 280 40 0"/>
+    <!-- Weight of each ray (centre, left, right) in the sensor reading. -->
+    <numeric name="ir_ray_weights" data="0.5 0.25 0.25"/>
+    <!-- Uniform multiplicative noise (+-10 %); readings below the floor are replaced by
+         uniform noise 0..floor, as in the Khepera Simulator. -->
+    <numeric name="ir_noise" data="0.10"/>
+    <numeric name="ir_noise_floor" data="6"/>
+    <!-- Ambient light: irradiance (lamp intensity * cos / attenuation) -> counts.
+         500 = dark, 50 = brightest (touching a lamp). -->
+    <numeric name="light_table_irradiance" data="0.0 0.03 0.1 0.2 0.5 0.9"/>
+    <numeric name="light_table_counts" data="500 485 430 330 180 50"/>
+    <!-- Uniform multiplicative noise on light counts (+-5 %). -->
+    <numeric name="light_noise" data="0.05"/>
+    <!-- Khepera Simulator light formula, for comparison runs:
+         range (m), half-angle (deg), angle factor, depth (counts), dark, bright. -->
+    <numeric name="light_simulator" data="0.25 60 1.5 450 500 50"/>
+  </custom>
+
+  <worldbody>
+    <body name="khepera" childclass="khepera" pos="0 0 0.0075">
+      <freejoint name="root"/>
+      <geom name="chassis" class="chassis" pos="0 0 0.0105"/>
+      <!-- The bumper: a site around the chassis rim; its touch sensor sums the contact
+           normal forces on the body (pain), not those of the casters on the floor. -->
+      <site name="bumper" type="cylinder" size="0.0285 0.0155" pos="0 0 0.0105" group="5"
+            rgba="1 1 0 0.1"/>
+      <geom name="caster_front" class="caster" pos="0.02 0 -0.0042"/>
+      <geom name="caster_rear" class="caster" pos="-0.02 0 -0.0042"/>
+      <body name="left_wheel" pos="0 0.0265 0">
+        <joint name="left_wheel" class="wheel"/>
+        <geom name="left_wheel" class="wheel"/>
+      </body>
+      <body name="right_wheel" pos="0 -0.0265 0">
+        <joint name="right_wheel" class="wheel"/>
+        <geom name="right_wheel" class="wheel"/>
+      </body>
+      <site name="ir0" class="sensor" pos="0.0095 0.0230 0.007" zaxis="0.0000 1.0000 0"/>
+      <site name="ir0_left" class="ray" pos="0.0095 0.0230 0.007" zaxis="-0.2588 0.9659 0"/>
+      <site name="ir0_right" class="ray" pos="0.0095 0.0230 0.007" zaxis="0.2588 0.9659 0"/>
+      <site name="ir1" class="sensor" pos="0.0180 0.0175 0.007" zaxis="0.7071 0.7071 0"/>
+      <site name="ir1_left" class="ray" pos="0.0180 0.0175 0.007" zaxis="0.5000 0.8660 0"/>
+      <site name="ir1_right" class="ray" pos="0.0180 0.0175 0.007" zaxis="0.8660 0.5000 0"/>
+      <site name="ir2" class="sensor" pos="0.0245 0.0055 0.007" zaxis="1.0000 0.0000 0"/>
+      <site name="ir2_left" class="ray" pos="0.0245 0.0055 0.007" zaxis="0.9659 0.2588 0"/>
+      <site name="ir2_right" class="ray" pos="0.0245 0.0055 0.007" zaxis="0.9659 -0.2588 0"/>
+      <site name="ir3" class="sensor" pos="0.0245 -0.0055 0.007" zaxis="1.0000 0.0000 0"/>
+      <site name="ir3_left" class="ray" pos="0.0245 -0.0055 0.007" zaxis="0.9659 0.2588 0"/>
+      <site name="ir3_right" class="ray" pos="0.0245 -0.0055 0.007" zaxis="0.9659 -0.2588 0"/>
+      <site name="ir4" class="sensor" pos="0.0180 -0.0175 0.007" zaxis="0.7071 -0.7071 0"/>
+      <site name="ir4_left" class="ray" pos="0.0180 -0.0175 0.007" zaxis="0.8660 -0.5000 0"/>
+      <site name="ir4_right" class="ray" pos="0.0180 -0.0175 0.007" zaxis="0.5000 -0.8660 0"/>
+      <site name="ir5" class="sensor" pos="0.0095 -0.0230 0.007" zaxis="0.0000 -1.0000 0"/>
+      <site name="ir5_left" class="ray" pos="0.0095 -0.0230 0.007" zaxis="0.2588 -0.9659 0"/>
+      <site name="ir5_right" class="ray" pos="0.0095 -0.0230 0.007" zaxis="-0.2588 -0.9659 0"/>
+      <site name="ir6" class="sensor" pos="-0.0230 -0.0095 0.007" zaxis="-1.0000 0.0000 0"/>
+      <site name="ir6_left" class="ray" pos="-0.0230 -0.0095 0.007" zaxis="-0.9659 -0.2588 0"/>
+      <site name="ir6_right" class="ray" pos="-0.0230 -0.0095 0.007" zaxis="-0.9659 0.2588 0"/>
+      <site name="ir7" class="sensor" pos="-0.0230 0.0095 0.007" zaxis="-1.0000 0.0000 0"/>
+      <site name="ir7_left" class="ray" pos="-0.0230 0.0095 0.007" zaxis="-0.9659 -0.2588 0"/>
+      <site name="ir7_right" class="ray" pos="-0.0230 0.0095 0.007" zaxis="-0.9659 0.2588 0"/>
+    </body>
+  </worldbody>
+
+  <actuator>
+    <velocity name="left" class="wheel_motor" joint="left_wheel"/>
+    <velocity name="right" class="wheel_motor" joint="right_wheel"/>
+  </actuator>
+
+  <sensor>
+    <touch name="bumper" site="bumper"/>
+    <jointvel name="left_wheel" joint="left_wheel"/>
+    <jointvel name="right_wheel" joint="right_wheel"/>
+    <rangefinder name="ir0" site="ir0"/>
+    <rangefinder name="ir0_left" site="ir0_left"/>
+    <rangefinder name="ir0_right" site="ir0_right"/>
+    <rangefinder name="ir1" site="ir1"/>
+    <rangefinder name="ir1_left" site="ir1_left"/>
+    <rangefinder name="ir1_right" site="ir1_right"/>
+    <rangefinder name="ir2" site="ir2"/>
+    <rangefinder name="ir2_left" site="ir2_left"/>
+    <rangefinder name="ir2_right" site="ir2_right"/>
+    <rangefinder name="ir3" site="ir3"/>
+    <rangefinder name="ir3_left" site="ir3_left"/>
+    <rangefinder name="ir3_right" site="ir3_right"/>
+    <rangefinder name="ir4" site="ir4"/>
+    <rangefinder name="ir4_left" site="ir4_left"/>
+    <rangefinder name="ir4_right" site="ir4_right"/>
+    <rangefinder name="ir5" site="ir5"/>
+    <rangefinder name="ir5_left" site="ir5_left"/>
+    <rangefinder name="ir5_right" site="ir5_right"/>
+    <rangefinder name="ir6" site="ir6"/>
+    <rangefinder name="ir6_left" site="ir6_left"/>
+    <rangefinder name="ir6_right" site="ir6_right"/>
+    <rangefinder name="ir7" site="ir7"/>
+    <rangefinder name="ir7_left" site="ir7_left"/>
+    <rangefinder name="ir7_right" site="ir7_right"/>
+  </sensor>
+</mujoco>

@@ -1,0 +1,128 @@
+"""The Khepera's senses: IR proximity counts and ambient light counts.
+
+Both read their tables and noise levels from the compiled MJCF (`<custom>`),
+so a user recalibrates a sensor by editing `assets/khepera.xml`. MuJoCo has no
+light sensor: light is an emitted-light proxy computed from the lamps' MJCF
+lights (cosine law, attenuation, occlusion by walls), or, for comparison, the
+Khepera Simulator's own formula.
+"""
+
+from __future__ import annotations
+
+from typing import Literal
+
+import mujoco as mj
+import numpy as np
+
+from emorl.world.khepera import OCCLUDER_GROUPS, KheperaPhysics
+
+LightModelName = Literal["proxy", "khepera-simulator"]
+
+
+class InfraRed:
+    """Rangefinder distances -> Khepera IR counts (0..1023, more = nearer)."""
+
+    def __init__(self, physics: KheperaPhysics):
+        self.distance = physics.numeric("ir_table_distance")
+        self.counts = physics.numeric("ir_table_counts")
+        self.weights = physics.numeric("ir_ray_weights")
+        self.noise = float(physics.numeric("ir_noise")[0])
+        self.floor = float(physics.numeric("ir_noise_floor")[0])
+        self.max_counts = float(self.counts.max())
+        self.range = float(self.distance[-1])
+
+    def clean(self, ranges: np.ndarray) -> np.ndarray:
+        """Noise-free counts of each sensor from its (8, rays) ray distances."""
+        far = self.distance[-1]
+        ranges = np.where(ranges < 0.0, far, ranges)
+        per_ray = np.interp(ranges, self.distance, self.counts)
+        return per_ray @ self.weights
+
+    def read(self, ranges: np.ndarray, rng: np.random.RandomState) -> np.ndarray:
+        """Counts as the robot reads them: +-noise, and floor noise near zero."""
+        counts = self.clean(ranges) * (1.0 + rng.uniform(-self.noise, self.noise, len(ranges)))
+        low = counts < self.floor + 1.0
+        floor_noise = rng.randint(0, int(self.floor) + 1, len(ranges))
+        counts = np.where(low, floor_noise, np.rint(counts))
+        return np.clip(counts, 0.0, self.max_counts)
+
+
+class Light:
+    """Ambient light counts of the eight sensors (about 500 dark .. 50 brightest).
+
+    `irradiance()` gives each lamp's contribution to each sensor, so the task can
+    tell which lamp lights the rear sensors (eating needs the back to that lamp).
+    """
+
+    def __init__(self, physics: KheperaPhysics, mode: LightModelName = "proxy"):
+        if mode not in ("proxy", "khepera-simulator"):
+            raise ValueError(f"light model {mode!r} unknown; use 'proxy' or 'khepera-simulator'")
+        self.mode = mode
+        self.physics = physics
+        self.table_irradiance = physics.numeric("light_table_irradiance")
+        self.table_counts = physics.numeric("light_table_counts")
+        self.noise = float(physics.numeric("light_noise")[0])
+        sim = physics.numeric("light_simulator")
+        self.sim_range, half_angle, self.sim_factor, self.sim_depth = sim[:4]
+        self.sim_cos_limit = np.cos(np.radians(half_angle))
+        self.dark, self.bright = float(sim[4]), float(sim[5])
+        if mode == "proxy":
+            self.dark = float(self.table_counts[0])
+            self.bright = float(self.table_counts[-1])
+        self._group = np.zeros(mj.mjNGROUP, dtype=np.uint8)
+        self._group[list(OCCLUDER_GROUPS)] = 1
+        self._geomid = np.zeros(1, dtype=np.int32)
+        self.n_lamps = len(physics.layout.lamp_geoms)
+        self.lamp_geoms = physics.layout.lamp_geoms.tolist()
+        self.intensity = physics.lamp_intensity()
+        self.attenuation = physics.lamp_attenuation()
+
+    def _visible(self, start: np.ndarray, direction: np.ndarray, lamp_geom: int) -> bool:
+        """True when the first wall or lamp along the ray is the lamp itself."""
+        p = self.physics
+        mj.mj_ray(p.model.ptr, p.data.ptr, start, direction, self._group, 1, -1, self._geomid)
+        return int(self._geomid[0]) == lamp_geom
+
+    def contributions(self, lit: np.ndarray) -> np.ndarray:
+        """(L, 8) each lit lamp's share of each sensor's signal, before the table.
+
+        In proxy mode this is irradiance; in khepera-simulator mode it is the
+        count drop the Khepera Simulator's formula subtracts from `dark`.
+        """
+        p = self.physics
+        positions, axes = p.sensor_frames()
+        lamps = p.lamp_positions()
+        out = np.zeros((self.n_lamps, len(positions)))
+        for lamp in np.flatnonzero(lit):
+            offset = lamps[lamp] - positions
+            distance = np.linalg.norm(offset, axis=1)
+            direction = offset / distance[:, None]
+            cosine = np.einsum("ij,ij->i", axes, direction)
+            if self.mode == "khepera-simulator":
+                seen = (distance < self.sim_range) & (cosine > self.sim_cos_limit)
+                theta = np.arccos(np.clip(cosine, -1.0, 1.0))
+                drop = np.cos(self.sim_factor * theta) * (self.sim_range - distance)
+                out[lamp] = np.where(seen, drop / self.sim_range * self.sim_depth, 0.0)
+                continue
+            a0, a1, a2 = self.attenuation[lamp]
+            geom = self.lamp_geoms[lamp]
+            irradiance = self.intensity[lamp] * cosine / (a0 + (a1 + a2 * distance) * distance)
+            for s in np.flatnonzero(cosine > 0.0):
+                if self._visible(positions[s], direction[s], geom):
+                    out[lamp, s] = irradiance[s]
+        return out
+
+    def counts(self, signal: np.ndarray) -> np.ndarray:
+        """Noise-free counts from a summed signal (per sensor)."""
+        if self.mode == "khepera-simulator":
+            return np.maximum(self.dark - signal, self.bright)
+        return np.interp(signal, self.table_irradiance, self.table_counts)
+
+    def level(self, counts: np.ndarray) -> np.ndarray:
+        """Counts normalised to 0 (dark) .. 1 (brightest)."""
+        return np.clip((self.dark - counts) / (self.dark - self.bright), 0.0, 1.0)
+
+    def read(self, signal: np.ndarray, rng: np.random.RandomState) -> np.ndarray:
+        """Counts as the robot reads them, with multiplicative noise."""
+        noisy = self.counts(signal) * (1.0 + rng.uniform(-self.noise, self.noise, len(signal)))
+        return np.clip(np.rint(noisy), self.bright, self.dark)
