@@ -208,6 +208,12 @@ class KheperaPhysics(mujoco.Physics):
         sites = self.layout.sensor_site
         return self.data.site_xpos[sites], self.data.site_xmat[sites][:, [2, 5, 8]]
 
+    def sensor_angles(self) -> np.ndarray:
+        """(8,) heading of each sensor's axis in the robot frame (rad, 0 = forward)."""
+        _, axes = self.sensor_frames()
+        local = axes @ self.data.xmat[self.layout.robot_body].reshape(3, 3)
+        return np.arctan2(local[:, 1], local[:, 0])
+
     def rear_sensors(self) -> np.ndarray:
         """Indices of the sensors that face more backwards than sideways (they eat)."""
         _, axes = self.sensor_frames()

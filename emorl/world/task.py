@@ -122,6 +122,10 @@ class Foraging(base.Task):
         self._touching = np.empty(0, dtype=np.int64)
         self.place_at_random(physics)
         self._rear = physics.rear_sensors()
+        self.sensor_angles = physics.sensor_angles()
+        """Heading of each sensor in the robot frame: the body facts a mind needs."""
+        self.ir_max = self._ir.max_counts
+        self.light_dark, self.light_bright = self._light.dark, self._light.bright
         self._sense(physics, self._light.contributions(self.food.lit), bump=False, eating=0.0)
 
     def action_spec(self, physics: KheperaPhysics) -> specs.BoundedArray:

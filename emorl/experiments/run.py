@@ -1,0 +1,177 @@
+"""`emorl run`: one headless run of the task under the mind, written to a run folder.
+
+The loop is the paper's: the mind sees the task's observations (what the
+robot senses) and answers with wheel commands through the dm_control
+environment's step. Each control step becomes one rollout row; the folder
+also gets the resolved config, metadata tying it to its exact model, a
+summary of the metrics and figures.
+"""
+
+from __future__ import annotations
+
+import datetime
+import importlib.metadata
+import platform
+import time
+from pathlib import Path
+from typing import Any
+
+import mujoco
+import numpy as np
+import torch
+from tqdm import tqdm
+
+import emorl
+from emorl.experiments import records
+from emorl.experiments.config import RunConfig, to_dict
+from emorl.experiments.figures import draw
+from emorl.experiments.summary import Tally, summarize
+from emorl.mind.behaviours import BEHAVIOURS
+from emorl.mind.controller import Mind, MindStep
+from emorl.mind.emotions import EMOTIONS, NEUTRAL
+from emorl.mind.sensations import SENSATIONS, BodyRanges
+from emorl.world.khepera import model_hash
+from emorl.world.task import Foraging, make_environment
+
+NEUTRAL_NAME = "neutral"
+PROGRESS_EVERY = 250
+"""Control steps between progress-bar refreshes (5 s simulated): cheap and still lively."""
+
+
+def default_folder(seed: int) -> Path:
+    stamp = datetime.datetime.now(datetime.UTC).strftime("%Y%m%d-%H%M%S")
+    return Path("runs") / f"run-{seed}-{stamp}"
+
+
+def body_ranges(task: Foraging) -> BodyRanges:
+    """What the mind must know of the body, read from the task's compiled model."""
+    return BodyRanges(
+        ir_max=task.ir_max,
+        light_dark=task.light_dark,
+        light_bright=task.light_bright,
+        max_eating_rate=task.config.eating_rate,
+        full_speed=task.full_speed,
+    )
+
+
+def metadata(config: RunConfig, physics) -> dict[str, Any]:
+    return {
+        "emorl": emorl.__version__,
+        "mujoco": mujoco.__version__,
+        "dm_control": importlib.metadata.version("dm-control"),
+        "torch": torch.__version__,
+        "numpy": np.__version__,
+        "python": platform.python_version(),
+        "model_sha256": model_hash(physics),
+        "seed": config.seed,
+        "control_timestep": config.task.control_timestep,
+        "physics_timestep": float(physics.model.opt.timestep),
+        "behaviours": list(BEHAVIOURS),
+        "emotions": list(EMOTIONS),
+        "sensations": list(SENSATIONS),
+    }
+
+
+class Recorder:
+    """Turns one control step into one rollout row (named, flat columns)."""
+
+    def __init__(self, mind: Mind, task: Foraging):
+        self.choices = mind.choices
+        self.emotion_names = (*EMOTIONS, NEUTRAL_NAME)
+        self.n_lamps = len(task.food.lit)
+
+    def row(self, step: int, time_s: float, env, obs, command, m: MindStep) -> dict[str, Any]:
+        physics, task = env.physics, env.task
+        x, y, heading = physics.pose()
+        food, counters = task.food, task.counters
+        row: dict[str, Any] = {
+            "step": step,
+            "time": time_s,
+            "x": x,
+            "y": y,
+            "heading": heading,
+            "command": command,
+            "wheel": obs["wheel_speeds"],
+            "ir": obs["ir"],
+            "light": obs["light"],
+            "energy": obs["energy"][0],
+            "eating": obs["eating"][0],
+            "odour": obs["odour"][0],
+            "contact_force": obs["contact_force"][0],
+            "bump": bool(obs["bump"][0] > 0),
+            "lamp_lit": food.lit,
+            "lamp_energy": food.energy,
+            "lamp_window": food.window * task.dt,
+            "deaths": counters.deaths,
+            "collisions": counters.collisions,
+            "eaten": counters.eaten,
+        }
+        for prefix, values in (
+            ("sensation", m.sensations),
+            ("feeling", m.feelings),
+            ("hormone", m.hormones),
+        ):
+            for name, value in zip(SENSATIONS, values, strict=True):
+                row[f"{prefix}_{name}"] = value
+        for name, value in zip(EMOTIONS, m.intensities, strict=True):
+            row[f"emotion_{name}"] = value
+        row["dominant"] = self.emotion_names[m.dominant]
+        row["behaviour"] = self.choices[m.choice]
+        row["decision"] = m.decision
+        row["reward"] = m.reward
+        row["td_error"] = m.td_error
+        for name, value in zip(self.choices, m.q, strict=True):
+            row[f"q_{name}"] = value
+        return row
+
+
+def run(config: RunConfig) -> Path:
+    """Run one experiment to completion; returns the run folder."""
+    folder = Path(config.out) if config.out else default_folder(config.seed)
+    records.create_run_folder(folder, overwrite=config.overwrite)
+    records.write_json(folder / records.CONFIG_FILE, to_dict(config))
+    writer = records.RolloutWriter(folder, chunk_rows=config.chunk_rows)
+    try:
+        env = make_environment(config.task, seed=config.seed)
+        records.write_json(folder / records.METADATA_FILE, metadata(config, env.physics))
+        tally, wall = simulate(env, config, writer if config.record else None)
+    except BaseException as err:
+        writer.close(finished=False, error=f"{type(err).__name__}: {err}")
+        raise
+    writer.close(finished=True)
+    result = summarize(tally, env.task, config)
+    result["wall_seconds"] = round(wall, 3)
+    records.write_json(folder / records.SUMMARY_FILE, result)
+    if config.figures:
+        draw(folder / records.FIGURES_DIR, tally, config)
+    return folder
+
+
+def simulate(env, config: RunConfig, writer: records.RolloutWriter | None) -> tuple[Tally, float]:
+    """The control loop: the mind acts through the environment's step, for the whole run."""
+    timestep = env.reset()
+    task = env.task
+    mind = Mind(config.mind, body_ranges(task), task.sensor_angles, task.dt, seed=config.seed)
+    recorder = Recorder(mind, task)
+    n_steps = int(round(config.length / task.dt))
+    tally = Tally(mind.choices, task.dt, config.curve_window)
+    bar = tqdm(total=n_steps, unit="step", disable=not config.progress, mininterval=0.5)
+    obs = timestep.observation
+    started = time.perf_counter()
+    for step in range(n_steps):
+        command, m = mind.act(obs)
+        if writer is not None:
+            writer.append(recorder.row(step, step * task.dt, env, obs, command, m))
+        tally.add(obs, m, task.counters)
+        obs = env.step(command).observation
+        if (step + 1) % PROGRESS_EVERY == 0:
+            bar.update(PROGRESS_EVERY)
+            dominant = EMOTIONS[m.dominant] if m.dominant != NEUTRAL else NEUTRAL_NAME
+            bar.set_postfix_str(
+                f"t={(step + 1) * task.dt:.0f}s energy={obs['energy'][0]:.2f} "
+                f"deaths={task.counters.deaths} {dominant}",
+                refresh=False,
+            )
+    bar.update(n_steps - bar.n)
+    bar.close()
+    return tally, time.perf_counter() - started

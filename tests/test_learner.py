@@ -1,0 +1,189 @@
+"""Tests of the Q-learning associative memory and the Boltzmann-Gibbs behaviour selector."""
+
+import dataclasses
+
+import numpy as np
+import pytest
+import torch
+
+from emorl.mind.learner import LearnerConfig, QLearner, boltzmann_probabilities
+
+# A small deterministic MDP: 3 states seen through 8 feature values in [0, 1] (like feelings),
+# 3 actions. NEXT[s, a] is the state reached, REWARD[s, a] the reward; within each state the
+# optimal values differ by at least 0.3, so their order is well defined.
+N_STATES, N_ACTIONS, N_FEATURES = 3, 3, 8
+NEXT = np.array([[1, 2, 0], [2, 0, 1], [0, 1, 2]])
+REWARD = np.array([[0.0, -0.5, 1.0], [1.0, 0.0, -1.0], [-0.5, 0.5, 0.0]])
+FEATURES = np.random.default_rng(123).uniform(0.0, 1.0, size=(N_STATES, N_FEATURES))
+
+
+def optimal_q(discount: float) -> np.ndarray:
+    """Q* of the MDP above by value iteration (contraction: 1000 sweeps is exact to 1e-12)."""
+    q = np.zeros((N_STATES, N_ACTIONS))
+    for _ in range(1000):
+        q = REWARD + discount * q.max(axis=1)[NEXT]
+    return q
+
+
+def train(learner: QLearner, n_updates: int, seed: int) -> None:
+    """Q-learning from uniformly random state-action pairs (Q-learning is off-policy)."""
+    rng = np.random.default_rng(seed)
+    for _ in range(n_updates):
+        s, a = rng.integers(N_STATES), rng.integers(N_ACTIONS)
+        learner.update(FEATURES[s], int(a), float(REWARD[s, a]), FEATURES[NEXT[s, a]])
+
+
+def test_q_values_converge_to_value_iteration():
+    cfg = LearnerConfig()
+    learner = QLearner(N_FEATURES, N_ACTIONS, cfg, seed=0)
+    train(learner, n_updates=4000, seed=1)
+
+    q_star = optimal_q(cfg.discount)
+    q_hat = np.stack([learner.values(FEATURES[s]) for s in range(N_STATES)])
+    np.testing.assert_array_equal(np.argsort(q_hat, axis=1), np.argsort(q_star, axis=1))
+    np.testing.assert_allclose(q_hat, q_star, atol=0.1)
+
+
+def test_td_error_is_target_minus_prediction_and_shrinks():
+    cfg = LearnerConfig(updates_per_decision=3)
+    learner = QLearner(N_FEATURES, N_ACTIONS, cfg, seed=0)
+    x, y, a, r = FEATURES[0], FEATURES[1], 2, 0.7
+    target = r + cfg.discount * learner.values(y).max()
+    prediction = learner.values(x)[a]
+    td = learner.update(x, a, r, y)
+    assert td == pytest.approx(target - prediction, abs=1e-12)
+    # The target is fixed before learning, so the error left against it must be smaller.
+    assert abs(target - learner.values(x)[a]) < abs(td)
+
+
+def test_update_is_one_sgd_step_on_the_squared_td_error():
+    cfg = LearnerConfig()
+    learner = QLearner(N_FEATURES, N_ACTIONS, cfg, seed=3)
+    x, y, a, r = FEATURES[2], FEATURES[0], 1, -0.4
+    before = learner.state_dict()
+
+    # Independent reference: autograd on the explicit loss 0.5 * (Q_a(x) - target)^2.
+    w1, b1, w2, b2 = (before[k][a].clone().requires_grad_() for k in ("w1", "b1", "w2", "b2"))
+    xt = torch.from_numpy(x)
+    target = r + cfg.discount * learner.values(y).max()
+    q = torch.tanh(w1 @ xt + b1) @ w2 + b2
+    (0.5 * (q - target) ** 2).backward()
+
+    learner.update(x, a, r, y)
+    after = learner.state_dict()
+    for name, p in zip(("w1", "b1", "w2", "b2"), (w1, b1, w2, b2), strict=True):
+        expected = p.detach() - cfg.learning_rate * p.grad
+        torch.testing.assert_close(after[name][a], expected, rtol=0.0, atol=1e-12)
+
+
+def test_only_the_chosen_network_changes():
+    learner = QLearner(N_FEATURES, N_ACTIONS, LearnerConfig(), seed=0)
+    before = learner.state_dict()
+    learner.update(FEATURES[0], 1, 1.0, FEATURES[1])
+    after = learner.state_dict()
+    for name in before:
+        assert not torch.equal(before[name][1], after[name][1]), name
+        for other in (0, 2):
+            assert torch.equal(before[name][other], after[name][other]), (name, other)
+
+
+def test_same_seed_is_bit_identical_and_different_seed_differs():
+    cfg = LearnerConfig()
+    a = QLearner(N_FEATURES, N_ACTIONS, cfg, seed=7)
+    b = QLearner(N_FEATURES, N_ACTIONS, cfg, seed=7)
+    c = QLearner(N_FEATURES, N_ACTIONS, cfg, seed=8)
+    assert not torch.equal(a.state_dict()["w1"], c.state_dict()["w1"])
+
+    train(a, n_updates=200, seed=5)
+    train(b, n_updates=200, seed=5)
+    for name, value in a.state_dict().items():
+        assert torch.equal(value, b.state_dict()[name]), name
+    for s in range(N_STATES):
+        np.testing.assert_array_equal(a.values(FEATURES[s]), b.values(FEATURES[s]))
+
+
+def test_state_dict_round_trip():
+    cfg = LearnerConfig()
+    trained = QLearner(N_FEATURES, N_ACTIONS, cfg, seed=0)
+    train(trained, n_updates=100, seed=2)
+    fresh = QLearner(N_FEATURES, N_ACTIONS, cfg, seed=1)
+    fresh.load_state_dict(trained.state_dict())
+    np.testing.assert_array_equal(fresh.values(FEATURES[0]), trained.values(FEATURES[0]))
+    # Updates after loading must reach the loaded networks (the per-network views stay tied).
+    train(trained, n_updates=10, seed=3)
+    train(fresh, n_updates=10, seed=3)
+    np.testing.assert_array_equal(fresh.values(FEATURES[1]), trained.values(FEATURES[1]))
+
+    wrong = QLearner(N_FEATURES + 1, N_ACTIONS, cfg, seed=0).state_dict()
+    with pytest.raises(ValueError, match="w1"):
+        fresh.load_state_dict(wrong)
+
+
+def test_torch_threads_is_applied():
+    previous = torch.get_num_threads()
+    try:
+        QLearner(N_FEATURES, N_ACTIONS, LearnerConfig(torch_threads=1), seed=0)
+        assert torch.get_num_threads() == 1
+    finally:
+        torch.set_num_threads(previous)
+
+
+def test_boltzmann_frequencies_match_softmax():
+    learner = QLearner(N_FEATURES, N_ACTIONS, LearnerConfig(temperature=0.1), seed=0)
+    q = np.array([0.0, 0.1, 0.25])
+    p = np.exp(q / 0.1) / np.exp(q / 0.1).sum()
+    rng = np.random.default_rng(0)
+    n = 20_000
+    counts = np.bincount([learner.select(q, rng) for _ in range(n)], minlength=len(q))
+    chi2 = float((((counts - n * p) ** 2) / (n * p)).sum())
+    assert chi2 < 13.8  # chi-square, 2 degrees of freedom, p = 0.001
+
+
+def test_lower_temperature_is_greedier():
+    q = np.array([0.0, 0.1, 0.25])
+    hot = QLearner(N_FEATURES, N_ACTIONS, LearnerConfig(temperature=0.2), seed=0)
+    cold = QLearner(N_FEATURES, N_ACTIONS, LearnerConfig(temperature=0.02), seed=0)
+    rng = np.random.default_rng(1)
+    hot_best = np.mean([hot.select(q, rng) == 2 for _ in range(2000)])
+    cold_best = np.mean([cold.select(q, rng) == 2 for _ in range(2000)])
+    assert cold_best > 0.99
+    assert cold_best > hot_best + 0.2
+
+
+def test_boltzmann_is_stable_for_extreme_values():
+    p = boltzmann_probabilities(np.array([1e4, -1e4, 1e4 - 1.0]), temperature=0.01)
+    assert np.all(np.isfinite(p))
+    np.testing.assert_allclose(p, [1.0, 0.0, 0.0], atol=1e-12)
+
+
+@pytest.mark.parametrize(
+    ("field", "value"),
+    [
+        ("hidden_units", 0),
+        ("hidden_units", 2.5),
+        ("learning_rate", 0.0),
+        ("learning_rate", float("nan")),
+        ("discount", 1.0),
+        ("discount", -0.1),
+        ("temperature", 0.0),
+        ("temperature", float("inf")),
+        ("updates_per_decision", 0),
+        ("init_scale", -1.0),
+        ("torch_threads", -1),
+    ],
+)
+def test_invalid_config_names_the_field(field, value):
+    with pytest.raises(ValueError, match=field):
+        dataclasses.replace(LearnerConfig(), **{field: value})
+
+
+def test_invalid_inputs_are_refused():
+    learner = QLearner(N_FEATURES, N_ACTIONS, LearnerConfig(), seed=0)
+    with pytest.raises(ValueError, match="shape"):
+        learner.values(np.zeros(N_FEATURES + 1))
+    with pytest.raises(ValueError, match="action"):
+        learner.update(FEATURES[0], N_ACTIONS, 0.0, FEATURES[1])
+    with pytest.raises(ValueError, match="reward"):
+        learner.update(FEATURES[0], 0, float("nan"), FEATURES[1])
+    with pytest.raises(ValueError, match="n_actions"):
+        QLearner(N_FEATURES, 0, LearnerConfig(), seed=0)
