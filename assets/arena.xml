@@ -25,7 +25,7 @@
       <geom type="cylinder" size="0.017 0.03" pos="0 0 0.03" group="1"
             rgba="1 0.85 0.3 1" friction="0.4 0.005 0.0001"/>
       <!-- intensity = diffuse; attenuation = constant, linear (1/m), quadratic (1/m^2). -->
-      <light pos="0 0 0.0145" diffuse="1 1 1" attenuation="1 0 100" castshadow="false"
+      <light pos="0 0 0.0145" diffuse="1 1 1" attenuation="1 0 40" castshadow="false"
              directional="false"/>
     </default>
   </default>

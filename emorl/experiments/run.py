@@ -30,12 +30,19 @@ from emorl.mind.behaviours import BEHAVIOURS
 from emorl.mind.controller import Mind, MindStep
 from emorl.mind.emotions import EMOTIONS, NEUTRAL
 from emorl.mind.sensations import SENSATIONS, BodyRanges
-from emorl.world.khepera import model_hash
+from emorl.world.khepera import ARENA_XML, model_hash
 from emorl.world.task import Foraging, make_environment
 
 NEUTRAL_NAME = "neutral"
+MODEL_FILE = "model.xml"
+"""The run's own MJCF, flattened: the viewer rebuilds the scene from it."""
 PROGRESS_EVERY = 250
 """Control steps between progress-bar refreshes (5 s simulated): cheap and still lively."""
+
+
+def flat_mjcf(config: RunConfig) -> str:
+    """The run's world as one self-contained MJCF (includes resolved), for replay."""
+    return mujoco.MjSpec.from_file(str(config.task.model or ARENA_XML)).to_xml()
 
 
 def default_folder(seed: int) -> Path:
@@ -128,12 +135,13 @@ class Recorder:
 def run(config: RunConfig) -> Path:
     """Run one experiment to completion; returns the run folder."""
     folder = Path(config.out) if config.out else default_folder(config.seed)
+    env = make_environment(config.task, seed=config.seed)  # a bad model stops us here
     records.create_run_folder(folder, overwrite=config.overwrite)
     records.write_json(folder / records.CONFIG_FILE, to_dict(config))
     writer = records.RolloutWriter(folder, chunk_rows=config.chunk_rows)
     try:
-        env = make_environment(config.task, seed=config.seed)
         records.write_json(folder / records.METADATA_FILE, metadata(config, env.physics))
+        (folder / MODEL_FILE).write_text(flat_mjcf(config))
         tally, wall = simulate(env, config, writer if config.record else None)
     except BaseException as err:
         writer.close(finished=False, error=f"{type(err).__name__}: {err}")

@@ -27,10 +27,12 @@ class BehaviourConfig:
     obstacle_counts: float = 80.0
     """IR counts above which an obstacle is 'detected' (about 45 mm): well above the
     0..6 noise floor so that empty space reads as nothing."""
-    avoid_speed: float = 1.0
-    """Fraction of full speed used to move away from an obstacle."""
+    avoid_speed: float = 0.5
+    """Fraction of full speed used to move away from an obstacle behind: unhurried, so a
+    robot that has just bumped a lamp stays in its light (and eats) for a while."""
     avoid_turn: float = 1.0
-    """Turn gain (fraction of full speed per radian of bearing) when avoiding."""
+    """Turn rate (fraction of full speed) when turning away from an obstacle ahead, and
+    the steering gain (per radian) when moving away from one behind."""
     light_level: float = 0.1
     """Light level (0 dark .. 1 brightest) above which a lamp counts as seen: twice the
     +-5 % light noise at dark, so noise alone never looks like a lamp."""
@@ -104,19 +106,20 @@ class Behaviours:
         return np.array([forward - turn, forward + turn]) * (self.full / scale)
 
     def avoid(self, ir: np.ndarray) -> np.ndarray:
-        """Turn away from the nearest obstacle and move away; still if none is sensed."""
+        """Turn away from the nearest obstacle and move away; still if none is sensed.
+
+        With the obstacle in front the robot turns on the spot toward the freer side;
+        once it is behind, the robot drives away from it, still steering away.
+        """
         cfg = self.cfg
         if not self.obstacle_seen(ir):
             return np.zeros(2)
         weight = ir / self.ir_max
-        # Direction of the obstacles in the robot frame; move the opposite way.
-        ox, oy = weight @ self.cos, weight @ self.sin
-        away = np.arctan2(-oy, -ox)
-        if abs(away) <= np.pi / 2:  # the obstacles are behind: drive forward, steer away
-            return self._drive(cfg.avoid_speed * np.cos(away), cfg.avoid_turn * away)
-        # The obstacles are ahead: back off while turning the front away from them.
-        back = np.arctan2(oy, ox)  # bearing of the obstacle
-        return self._drive(-cfg.avoid_speed * abs(np.cos(back)), -cfg.avoid_turn * back)
+        bearing = np.arctan2(weight @ self.sin, weight @ self.cos)  # where the obstacles are
+        if abs(bearing) < np.pi / 2:
+            return self._drive(0.0, -np.copysign(cfg.avoid_turn, bearing))
+        away = np.arctan2(-np.sin(bearing), -np.cos(bearing))
+        return self._drive(cfg.avoid_speed, cfg.avoid_turn * away)
 
     def seek(self, light: np.ndarray) -> np.ndarray:
         """Steer toward the brightest light; still if no light is seen."""

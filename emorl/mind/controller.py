@@ -18,16 +18,10 @@ import numpy as np
 from emorl.mind.behaviours import BEHAVIOURS, BehaviourConfig, Behaviours
 from emorl.mind.emotions import NEUTRAL, EmotionConfig, EmotionModel
 from emorl.mind.learner import LearnerConfig, QLearner
-from emorl.mind.sensations import (
-    EATING,
-    HUNGER,
-    PAIN,
-    RESTLESSNESS,
-    SENSATIONS,
-    SMELL,
-    BodyRanges,
-    SensationConfig,
-    Sensations,
+from emorl.mind.sensations import SENSATIONS, BodyRanges, SensationConfig, Sensations
+
+HUNGER, PAIN, RESTLESSNESS, EATING, SMELL = (
+    SENSATIONS.index(name) for name in ("hunger", "pain", "restlessness", "eating", "smell")
 )
 
 Reward = Literal["emotion", "sensation"]
@@ -216,15 +210,19 @@ class Mind:
         return abs(intensity - self.start_intensity) > self.cfg.controller.intensity_change
 
     def _arbiter(self, s: np.ndarray, obs: Mapping[str, np.ndarray]) -> int:
-        """Hand-written coordination: the reference a learner should approach."""
+        """Hand-written coordination: the reference a learner should approach.
+
+        Seek a lit lamp when hungry; once a bump has released food (odour), avoid,
+        which turns the robot away from the lamp, then drive on (wall following sees
+        no wall and goes straight) so the lamp ends up behind, where the robot eats;
+        avoid other near obstacles; otherwise follow walls to find the next lamp.
+        """
         c = self.cfg.controller
-        seen = self.behaviours.light_seen(obs["light"])
-        if s[SMELL] > 0.0 and s[EATING] == 0.0 and self.behaviours.obstacle_seen(obs["ir"]):
-            return BEHAVIOURS.index("avoid")  # food released: turn the back to the lamp
-        if s[HUNGER] > c.arbiter_hunger and seen and s[SMELL] == 0.0:
+        if s[SMELL] > 0.0:
+            near = self.behaviours.obstacle_seen(obs["ir"])
+            return BEHAVIOURS.index("avoid" if near else "wall")
+        if s[HUNGER] > c.arbiter_hunger and self.behaviours.light_seen(obs["light"]):
             return BEHAVIOURS.index("seek")
-        if s[EATING] > 0.0:
-            return self.choice  # keep doing whatever is feeding the robot
         if obs["ir"].max() / self.behaviours.ir_max > c.arbiter_near:
             return BEHAVIOURS.index("avoid")
         return BEHAVIOURS.index("wall")

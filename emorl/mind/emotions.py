@@ -19,7 +19,9 @@ from __future__ import annotations
 
 import json
 import math
+from collections.abc import Iterable
 from dataclasses import asdict, dataclass, fields
+from numbers import Real
 from os import PathLike
 
 import numpy as np
@@ -36,16 +38,16 @@ NEUTRAL = -1
 """The dominant-emotion index when no intensity exceeds the selection threshold."""
 
 # Rows in EMOTIONS order; columns: hunger, pain, restlessness, temperature, eating, smell,
-# warmth, proximity. SPEC 5.2's table, except sadness-hunger (0.8 -> 1.0) and fear-pain
-# (1.0 -> 1.7); EmotionConfig.dependencies says why.
+# warmth, proximity. SPEC 5.2's table, except sadness-hunger (0.8 -> 1.2), sadness-restlessness
+# (0.4 -> 0.2), fear-pain (1.0 -> 1.7) and fear-proximity (0.3 -> 0.1); EmotionConfig says why.
 _DEPENDENCIES = (
     (-0.6, -0.8, -0.6, +0.4, +0.8, +0.2, +0.1, -0.1),
-    (+1.0, +0.0, +0.4, -0.2, -0.8, -0.2, +0.0, +0.0),
-    (+0.0, +1.7, +0.0, +0.0, +0.0, +0.0, +0.0, +0.3),
+    (+1.2, +0.0, +0.2, -0.2, -0.8, -0.2, +0.0, +0.0),
+    (+0.0, +1.7, +0.0, +0.0, +0.0, +0.0, +0.0, +0.1),
     (+0.0, +0.0, +1.0, +0.0, -0.2, +0.0, +0.0, +0.0),
 )
-# SPEC 5.2's biases, except sadness (-0.3 -> -0.2).
-_BIASES = (+0.5, -0.2, -0.2, -0.3)
+# SPEC 5.2's biases, except sadness (-0.3 -> -0.35).
+_BIASES = (+0.5, -0.35, -0.2, -0.3)
 
 
 @dataclass(frozen=True)
@@ -62,21 +64,26 @@ class EmotionConfig:
     so each emotion pushes the feelings toward the state that causes it. Rows follow the
     paper's rules: Happiness falls with hunger, pain and restlessness and rises with motor use
     and eating; Sadness is hunger and restlessness while not eating; Fear is pain (and being
-    close to things); Anger is restlessness. SPEC 5.2's numbers, recalibrated in two places
-    because the SPEC table failed two rules:
-    sadness-hunger 0.8 -> 1.0 (with sadness bias -0.3 -> -0.2): with 0.8 a robot at energy 0.1
-    that is not eating reached only 0.22-0.38, never sad; now 0.64-0.81 there, while a robot that
-    is still at good energy stays angry rather than sad (sadness 0.4 < anger 0.7).
-    fear-pain 1.0 -> 1.7: fear can only outlive its cause if its own pain hormone can hold it
-    above threshold, i.e. gain * D^2 > 0.5 - bias = 0.7; with 1.0 the hormone (at most 0.3)
-    could never do it and fear ended the step after a pain pulse. 1.7 gives gain * D^2 = 0.87,
-    below the 1.2 at which fear would lock itself on forever, so fear lasts about 3 s after a
-    pulse or a long press and then fades; fear is then full once pain reaches 0.7."""
+    close to things); Anger is restlessness. SPEC 5.2's numbers, recalibrated where the SPEC
+    table failed a rule:
+    Sadness hunger 0.8 -> 1.2, restlessness 0.4 -> 0.2 (bias -0.3 -> -0.35): the SPEC row gave
+    a starving robot (energy 0.1, not eating) only 0.22-0.42, so it was never sad, and raising
+    the bias alone made a robot that stays still at half energy sad instead of angry. Now
+    sadness is 0.53-0.73 at energy 0.1 and dominant below about 0.2 while moving, and a still
+    robot is angry down to energy 0.5 (sad at 0.4 and below: hungry and stuck).
+    Fear pain 1.0 -> 1.7: fear can only outlive its cause if its own pain hormone can hold it
+    above threshold alone, i.e. gain * D^2 > 0.5 - bias = 0.7; with 1.0 the hormone (at most
+    0.3) never could, and fear ended the step after a pain pulse. 1.7 gives gain * D^2 = 0.87,
+    below the 1.2 at which fear would hold itself on for good, so fear fades after about 1 s
+    from a one-step pulse and 4-7 s from a real bump. Fear is full once pain reaches 0.7.
+    Fear proximity 0.3 -> 0.1: with a hormone this strong, proximity tips the balance; at 0.3
+    fear after one bump lasted 13-26 s while following a wall (IR 500-700 counts) and never
+    ended while touching it; at 0.1 it lasts 4-7 s at any distance."""
 
     biases: tuple[float, ...] = _BIASES
     """b[e]: each emotion's intensity when every feeling is zero. Happiness +0.5 (content
     unless something is wrong), the negative emotions below zero so that each needs its cause.
-    Sadness is -0.2 instead of SPEC's -0.3: see dependencies."""
+    Sadness is -0.35 instead of SPEC's -0.3: see dependencies."""
 
     activation_threshold: float = 0.5
     """Intensity above which an emotion is active and releases hormones (SPEC 5.2). Mid-range,
@@ -143,11 +150,12 @@ class EmotionConfig:
     def to_table(self) -> str:
         """The dependencies and biases as a printable table: rows emotions, columns feelings."""
         columns = (*SENSATIONS, "bias")
-        width = max(len(c) for c in columns)
+        widths = [max(len(c), len("+0.00")) for c in columns]
         label = max(len(e) for e in EMOTIONS)
-        lines = [" " * label + "".join(f"  {c:>{width}}" for c in columns)]
+        lines = [" " * label + "".join(f"  {c:>{w}}" for c, w in zip(columns, widths, strict=True))]
         for name, row, bias in zip(EMOTIONS, self.dependencies, self.biases, strict=True):
-            lines.append(f"{name:<{label}}" + "".join(f"  {v:>+{width}.2f}" for v in (*row, bias)))
+            cells = (f"  {v:>+{w}.2f}" for v, w in zip((*row, bias), widths, strict=True))
+            lines.append(f"{name:<{label}}" + "".join(cells))
         return "\n".join(lines)
 
     def save(self, path: str | PathLike[str]) -> None:
@@ -175,14 +183,14 @@ class EmotionConfig:
             raise ValueError(f"{path}: {err}") from None
 
 
-def _check_finite(name: str, values: object) -> None:
+def _check_finite(name: str, values: Iterable[object]) -> None:
     """Raise if any value is not a real finite number (bools are not numbers here)."""
-    for v in values:  # type: ignore[attr-defined]
-        if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v):
+    for v in values:
+        if isinstance(v, bool) or not isinstance(v, Real) or not math.isfinite(v):
             raise ValueError(f"{name} must hold finite numbers, got {v!r}")
 
 
-def _named(field: str, data: object, names: tuple[str, ...]) -> dict:
+def _named(field: str, data: object, names: tuple[str, ...]) -> dict[str, object]:
     """Check that a JSON object has exactly the given keys."""
     if not isinstance(data, dict) or set(data) != set(names):
         got = sorted(data) if isinstance(data, dict) else type(data).__name__
@@ -190,7 +198,7 @@ def _named(field: str, data: object, names: tuple[str, ...]) -> dict:
     return data
 
 
-def _parse(data: object) -> dict:
+def _parse(data: object) -> dict[str, object]:
     """Turn save()'s JSON layout back into EmotionConfig keyword arguments."""
     if not isinstance(data, dict):
         raise ValueError(
@@ -242,20 +250,29 @@ class EmotionModel:
         self.cfg = cfg
         self.dt = dt
         self._deps = np.array(cfg.dependencies)
+        self._release = cfg.hormone_gain * self._deps  # Hormone released per unit intensity.
         self._biases = np.array(cfg.biases)
-        self._sign = np.where(POSITIVE, 1.0, -1.0)
-        # Exact discretisation of dh/dt = (target - h) / tau, so dt changes nothing else.
-        self._alpha_rise = -math.expm1(-dt / cfg.hormone_rise_time)
-        self._alpha_fall = -math.expm1(-dt / cfg.hormone_fall_time)
+        self._sign = tuple(1.0 if positive else -1.0 for positive in POSITIVE)
         n_feelings, n_emotions = len(SENSATIONS), len(EMOTIONS)
+        # Constants as arrays: numpy ufuncs on tiny arrays are much slower with Python scalars.
+        self._threshold = np.full(n_emotions, cfg.activation_threshold)
+        self._alpha_fall = np.full(n_feelings, -math.expm1(-dt / cfg.hormone_fall_time))
+        self._alpha_extra = np.full(
+            n_feelings, -math.expm1(-dt / cfg.hormone_rise_time) - self._alpha_fall[0]
+        )
+        self._zeros, self._ones = np.zeros(n_feelings), np.ones(n_feelings)
+        self._zeros4, self._ones4 = np.zeros(n_emotions), np.ones(n_emotions)
+        # State and scratch space, allocated once.
         self._hormones = np.zeros(n_feelings)
         self._feelings = np.zeros(n_feelings)
         self._intensities = np.zeros(n_emotions)
+        self._active = np.zeros(n_emotions, dtype=bool)
         self._production = np.zeros(n_emotions)
         self._target = np.zeros(n_feelings)
-        self._alpha = np.zeros(n_feelings)
+        self._magnitude = np.zeros(n_feelings)
         self._rising = np.zeros(n_feelings, dtype=bool)
-        self._scratch = np.zeros(n_feelings)
+        self._alpha = np.zeros(n_feelings)
+        self._change = np.zeros(n_feelings)
 
     def reset(self) -> None:
         """Clear all hormones: the next feelings equal the sensations."""
@@ -266,30 +283,35 @@ class EmotionModel:
         cfg, h = self.cfg, self._hormones
         feelings, intensities = self._feelings, self._intensities
 
+        # 1. Feelings from this step's sensations and the hormones left by the last step.
         np.add(sensations, h, out=feelings)
-        np.clip(feelings, 0.0, 1.0, out=feelings)
-        np.matmul(self._deps, feelings, out=intensities)
+        np.maximum(feelings, self._zeros, out=feelings)
+        np.minimum(feelings, self._ones, out=feelings)
+        # 2. Intensities.
+        self._deps.dot(feelings, out=intensities)
         intensities += self._biases
-        np.clip(intensities, 0.0, 1.0, out=intensities)
-
+        np.maximum(intensities, self._zeros4, out=intensities)
+        np.minimum(intensities, self._ones4, out=intensities)
+        # 3. Dominant emotion and reward (argmax breaks ties toward the earlier emotion).
         strongest = int(intensities.argmax())
-        peak = float(intensities[strongest])
+        peak = intensities.item(strongest)
         if peak > cfg.selection_threshold:
-            dominant, reward = strongest, float(self._sign[strongest]) * peak
+            dominant, reward = strongest, self._sign[strongest] * peak
         else:
             dominant, reward = NEUTRAL, 0.0
         state = EmotionState(feelings.copy(), h.copy(), intensities.copy(), dominant, reward)
 
-        # Hormones for the next step: only active emotions produce.
-        np.multiply(intensities, intensities > cfg.activation_threshold, out=self._production)
-        np.matmul(self._production, self._deps, out=self._target)
-        self._target *= cfg.hormone_gain
-        np.abs(self._target, out=self._scratch)
+        # 4. Hormones for the next step: only active emotions release, in proportion to D.
+        np.greater(intensities, self._threshold, out=self._active)
+        np.multiply(intensities, self._active, out=self._production)
+        self._production.dot(self._release, out=self._target)
+        np.abs(self._target, out=self._magnitude)
         np.abs(h, out=self._alpha)
-        np.greater(self._scratch, self._alpha, out=self._rising)
-        np.copyto(self._alpha, self._alpha_fall)
-        self._alpha[self._rising] = self._alpha_rise
-        np.subtract(self._target, h, out=self._scratch)
-        self._scratch *= self._alpha
-        h += self._scratch
+        np.greater(self._magnitude, self._alpha, out=self._rising)
+        # Exact discretisation of dh/dt = (target - h) / tau: alpha = 1 - exp(-dt / tau).
+        np.multiply(self._rising, self._alpha_extra, out=self._alpha)
+        self._alpha += self._alpha_fall
+        np.subtract(self._target, h, out=self._change)
+        self._change *= self._alpha
+        h += self._change
         return state

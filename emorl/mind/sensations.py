@@ -34,10 +34,9 @@ SENSATIONS: tuple[str, ...] = (
 )
 """Names of the sensations (and of the feelings and hormones) in the order used everywhere."""
 
-HUNGER, PAIN, RESTLESSNESS, TEMPERATURE, EATING, SMELL, WARMTH, PROXIMITY = range(len(SENSATIONS))
-
 
 def _check_positive(name: str, value: float, unit: str = "") -> None:
+    """Raise a one-line ValueError unless value is a finite number above zero."""
     if not (math.isfinite(value) and value > 0.0):
         raise ValueError(f"{name} must be a finite number > 0{unit}, got {value!r}")
 
@@ -51,11 +50,11 @@ class SensationConfig:
 
     pain_force_scale: float = 0.2
     """Contact force (N) at which pain reaches 1 - 1/e = 0.63; pain = 1 - exp(-force / scale),
-    so it saturates at 1 for hard hits. The Khepera weighs about 0.7 N; a bump at cruising speed
-    (40-80 mm/s) against a wall pushes a few tenths of a newton, so 0.2 N makes a real bump hurt
-    (pain 0.75-0.9) while a graze (a few hundredths of a newton) barely registers. The force is
-    the task's total normal force on the robot body from walls and lamps (floor support
-    excluded); re-check this scale against measured bump forces when the body changes."""
+    so it saturates at 1 for hard hits. An estimate until bump forces are measured in the task:
+    a 0.07 kg Khepera stopped from 40-80 mm/s within one or two 20 ms steps pushes about
+    0.1-0.3 N, so 0.2 N makes a real bump hurt (pain 0.4-0.8, enough for fear) while a graze
+    of a few hundredths of a newton barely registers. The force is the task's total normal
+    force on the robot body from walls and lamps, floor support excluded."""
 
     pain_decay_time: float = 0.5
     """Time constant (s) with which pain fades once the force is gone (SPEC: about 0.5 s):
@@ -73,13 +72,13 @@ class SensationConfig:
     ("will persist for as long as the robot does not move away")."""
 
     stillness_window: float = 2.0
-    """Length (s) of the odometry history that decides whether the robot is still (SPEC: 2 s).
-    Covers the slowest wall-following oscillation, so a robot that wiggles in place still
-    counts as still."""
+    """Length (s) of the odometry history that decides whether the robot is still (SPEC: 2 s):
+    long enough that a robot jiggling on the spot (stalled, turning in place) counts as still,
+    short next to the 8 s of restlessness it then takes to become angry."""
 
     stillness_distance: float = 0.010
     """Radius (m) the robot must leave within the window to count as moving (SPEC: 10 mm, about
-    a fifth of the body's diameter): spinning in place or pushing against a wall does not."""
+    a fifth of the body's diameter). Spinning in place does not move the odometry's x, y."""
 
     temperature_time_constant: float = 5.0
     """Time constant (s) of the first-order lag from motor usage to temperature (SPEC: about
@@ -158,14 +157,14 @@ class Sensations:
         self._temperature_alpha = -math.expm1(-dt / cfg.temperature_time_constant)
         self._restless_up = cfg.restlessness_growth_rate * dt
         self._restless_down = cfg.restlessness_fall_rate * dt
-        self._still_radius_sq = cfg.stillness_distance**2
         self._light_span = ranges.light_dark - ranges.light_bright
-        # Ring buffer of the odometry positions over the stillness window, newest included.
-        window_steps = max(1, round(cfg.stillness_window / dt))
-        self._xy = np.zeros((window_steps + 1, 2))
-        self._offsets = np.zeros_like(self._xy)
-        self._dist_sq = np.zeros(window_steps + 1)
-        self._values = np.zeros(len(SENSATIONS))
+        # Ring buffer of the odometry positions (as x + iy) over the stillness window, newest
+        # included, and scratch space for their distances to the current position.
+        self._positions = np.zeros(max(1, round(cfg.stillness_window / dt)) + 1, dtype=complex)
+        self._offsets = np.zeros_like(self._positions)
+        self._distances = np.zeros(len(self._positions))
+        self._zeros = np.zeros(len(SENSATIONS))
+        self._ones = np.ones(len(SENSATIONS))
         self.reset()
 
     def reset(self) -> None:
@@ -180,45 +179,52 @@ class Sensations:
         """Called when the selected behaviour changes: the paper resets restlessness then."""
         self._restlessness = 0.0
 
-    def _is_still(self, x: float, y: float) -> bool:
+    def _is_still(self, position: complex) -> bool:
         """True when every position over the last window lies within the stillness radius."""
-        self._xy[self._head, 0] = x
-        self._xy[self._head, 1] = y
-        self._head = (self._head + 1) % len(self._xy)
-        self._filled = min(self._filled + 1, len(self._xy))
-        if self._filled < len(self._xy):
-            return False  # Not yet a whole window of history: no evidence of stillness.
-        np.subtract(self._xy, self._xy[self._head - 1], out=self._offsets)
-        np.multiply(self._offsets, self._offsets, out=self._offsets)
-        np.add(self._offsets[:, 0], self._offsets[:, 1], out=self._dist_sq)
-        return bool(self._dist_sq.max() < self._still_radius_sq)
+        positions = self._positions
+        positions[self._head] = position
+        self._head = (self._head + 1) % len(positions)
+        self._filled = min(self._filled + 1, len(positions))
+        if self._filled < len(positions):
+            return False  # Less than a whole window of history: no evidence of stillness yet.
+        # The oldest position (next to be overwritten) settles the common, moving case cheaply.
+        if abs(position - positions.item(self._head)) >= self.cfg.stillness_distance:
+            return False
+        np.subtract(positions, position, out=self._offsets)
+        np.abs(self._offsets, out=self._distances)
+        return self._distances.item(self._distances.argmax()) < self.cfg.stillness_distance
 
     def update(self, obs: Mapping[str, np.ndarray]) -> np.ndarray:
         """Advance the memoryful sensations by one step; return all eight (a fresh array)."""
-        cfg, ranges, s = self.cfg, self.ranges, self._values
+        cfg, ranges = self.cfg, self.ranges
 
-        force = max(0.0, float(obs["contact_force"][0]))
+        force = max(0.0, obs["contact_force"].item(0))
         pain_now = -math.expm1(-force / cfg.pain_force_scale)
         self._pain = max(pain_now, self._pain * self._pain_keep)
 
         odometry = obs["odometry"]
-        if self._is_still(float(odometry[0]), float(odometry[1])):
+        if self._is_still(complex(odometry.item(0), odometry.item(1))):
             self._restlessness = min(1.0, self._restlessness + self._restless_up)
         else:
             self._restlessness = max(0.0, self._restlessness - self._restless_down)
 
-        wheels = obs["wheel_commands"]
-        usage = 0.5 * (abs(float(wheels[0])) + abs(float(wheels[1]))) / ranges.full_speed
-        self._temperature += self._temperature_alpha * (min(1.0, usage) - self._temperature)
+        left, right = obs["wheel_commands"].tolist()
+        usage = min(1.0, 0.5 * (abs(left) + abs(right)) / ranges.full_speed)
+        self._temperature += self._temperature_alpha * (usage - self._temperature)
 
-        brightest = float(obs["light"].min())
-        s[HUNGER] = 1.0 - float(obs["energy"][0])
-        s[PAIN] = self._pain
-        s[RESTLESSNESS] = self._restlessness
-        s[TEMPERATURE] = self._temperature
-        s[EATING] = float(obs["eating"][0]) / ranges.max_eating_rate
-        s[SMELL] = float(obs["odour"][0])
-        s[WARMTH] = (ranges.light_dark - brightest) / self._light_span
-        s[PROXIMITY] = float(obs["ir"].max()) / ranges.ir_max
-        np.clip(s, 0.0, 1.0, out=s)
-        return s.copy()
+        brightest = min(obs["light"].tolist())
+        s = np.array(
+            (
+                1.0 - obs["energy"].item(0),
+                self._pain,
+                self._restlessness,
+                self._temperature,
+                obs["eating"].item(0) / ranges.max_eating_rate,
+                obs["odour"].item(0),
+                (ranges.light_dark - brightest) / self._light_span,
+                max(obs["ir"].tolist()) / ranges.ir_max,
+            )
+        )
+        np.maximum(s, self._zeros, out=s)
+        np.minimum(s, self._ones, out=s)
+        return s

@@ -284,8 +284,9 @@ def load_physics(path: str | Path | None = None) -> KheperaPhysics:
     try:
         physics = KheperaPhysics.from_xml_path(str(path))
     except Exception as err:  # mujoco reports XML and compile errors as ValueError
-        first = str(err).strip().splitlines()[0] if str(err).strip() else type(err).__name__
-        raise ModelError(f"{path}: malformed MJCF: {first}") from None
+        # One line, but all of it: the first line alone can lack the part or the line number.
+        reason = " ".join(line.strip() for line in str(err).splitlines() if line.strip())
+        raise ModelError(f"{path}: malformed MJCF: {reason or type(err).__name__}") from None
     physics.source = str(path)
     physics.layout  # noqa: B018 - resolve and validate now, not on first use
     return physics

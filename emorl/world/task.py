@@ -35,10 +35,13 @@ class TaskConfig:
     """Seconds between controller actions (the physics substeps in between)."""
     light_model: LightModelName = "proxy"
     """'proxy' (cosine law, attenuation, occlusion) or 'khepera-simulator' (its formula)."""
-    drain_idle: float = 0.004
-    """Energy spent per second standing still: 250 s from full to empty."""
-    drain_speed: float = 0.012
-    """Extra energy per second at full demanded speed (it costs more to demand more)."""
+    drain_idle: float = 0.001
+    """Energy spent per second standing still: 1000 s from full to empty. SPEC's 0.004
+    starved even the hand-written arbiter (4 deaths in 10 min while it emptied every lamp
+    it found), so both drain terms were cut by 4 (docs/khepera.md, calibration)."""
+    drain_speed: float = 0.004
+    """Extra energy per second at full demanded speed (it costs more to demand more):
+    full speed empties a full robot in 200 s."""
     release_window: float = 4.0
     """Seconds a bump keeps a lamp releasing food (and odour)."""
     eating_rate: float = 0.08

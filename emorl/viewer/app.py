@@ -1,0 +1,475 @@
+"""The viewer: a viser server with the replay scene, a timeline, plots and sweep pickers.
+
+One `ViewerApp` shows one run at a time. A playback thread advances the frame while
+playing; GUI callbacks (viser's thread pool) and the live-follow thread change the
+frame or the run; one lock keeps the three from interleaving their scene updates.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import itertools
+import os
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+import viser
+
+from emorl.experiments.records import RunFolderError
+from emorl.viewer.data import (
+    EVENT_KINDS,
+    Replay,
+    RunWatcher,
+    Target,
+    Trial,
+    first_replay,
+    load_replay,
+    next_event,
+    open_target,
+)
+from emorl.viewer.plots import PlotPanel, readout
+from emorl.viewer.scene import ReplayScene
+from emorl.viewer.style import PlaybackStyle, PlotStyle, SceneStyle
+
+DEFAULT_HOST = "127.0.0.1"
+"""Localhost unless told: a replay can show unpublished results."""
+DEFAULT_PORT = 8080
+EXPORT_FPS = 10.0
+"""Frames per simulated second in an exported HTML replay."""
+EXPORT_MAX_FRAMES = 3000
+"""Frames an export holds at most (fps is lowered beyond): keeps the file to a few MB."""
+EVENT_LABELS = {
+    "decision": "decision",
+    "death": "death",
+    "collision": "collision",
+    "emotion": "emotion change",
+}
+STEP_OPTIONS = {"-1 s": -1.0, "-1": -1, "+1": 1, "+1 s": 1.0}
+"""Step buttons: ints are control steps, floats are simulated seconds."""
+TRAIL_RANGE = (0.0, 600.0, 5.0)
+"""Trail slider: min, max, step (simulated seconds)."""
+WINDOW_RANGE = (5.0, 600.0, 5.0)
+"""Plot-window slider: min, max, step (simulated seconds)."""
+
+
+def _speed_label(speed: float) -> str:
+    return f"{speed:g}x"
+
+
+@dataclasses.dataclass(frozen=True)
+class ViewerStyle:
+    """Everything tunable about the viewer, grouped by part."""
+
+    scene: SceneStyle = SceneStyle()
+    plots: PlotStyle = PlotStyle()
+    playback: PlaybackStyle = PlaybackStyle()
+
+
+class ViewerApp:
+    """A running viewer on a run folder or a sweep (see `serve`)."""
+
+    def __init__(
+        self,
+        target: Target,
+        trial: Trial,
+        replay: Replay,
+        host: str = DEFAULT_HOST,
+        port: int = DEFAULT_PORT,
+        style: ViewerStyle | None = None,
+    ):
+        self.target = target
+        self.trial = trial
+        self.replay = replay
+        self.style = style or ViewerStyle()
+        self.frame = 0
+        self.playing = False
+        self.speed = self.style.playback.default_speed
+        self.following = replay.running
+        self._lock = threading.RLock()
+        self._stop = threading.Event()
+        self._plots_dirty = True
+        self._generation = 0
+        self.server = viser.ViserServer(host=host, port=port, verbose=False)
+        self.server.scene.set_up_direction("+z")
+        self.server.gui.configure_theme(control_width="large", show_share_button=False)
+        self.scene = ReplayScene(self.server, replay, self.style.scene)
+        self._aim_camera()
+        self._build_gui()
+        self._show(self._start_frame(), user=False)
+        self._threads = [threading.Thread(target=self._play_loop, daemon=True)]
+        self._threads[0].start()
+        self._start_follower()
+
+    # ------------------------------------------------------------------ public
+
+    @property
+    def url(self) -> str:
+        return f"http://{self.server.get_host()}:{self.server.get_port()}"
+
+    def set_frame(self, frame: int) -> None:
+        """Show a frame, as the user scrubbing the timeline would."""
+        with self._lock:
+            self._show(frame, user=True)
+
+    def play(self, playing: bool = True) -> None:
+        with self._lock:
+            self.playing = playing
+            self._play_button.label = "Pause" if playing else "Play"
+            self._play_button.icon = viser.Icon.PLAYER_PAUSE if playing else viser.Icon.PLAYER_PLAY
+
+    def jump(self, kind: str, forward: bool = True) -> int | None:
+        """Go to the next (or previous) event of a kind in EVENT_KINDS; None if there is none."""
+        with self._lock:
+            frame = next_event(self.replay, kind, self.frame, forward)
+            if frame is None:
+                self._note(f"no {'next' if forward else 'previous'} {EVENT_LABELS[kind]}")
+                return None
+            self._show(frame, user=True)
+            return frame
+
+    def select(self, condition: str, seed: int) -> None:
+        """Switch to another trial of the sweep, without restarting the server."""
+        trial = self.target.trial(condition, seed)
+        try:
+            replay = load_replay(trial.folder)
+        except RunFolderError as error:
+            self._note(str(error))
+            return
+        with self._lock:
+            self._generation += 1
+            self.trial, self.replay = trial, replay
+            self.scene.remove()
+            self.scene = ReplayScene(self.server, replay, self.style.scene)
+            self.plots.set_replay(replay)
+            self.following = replay.running
+            self._sync_run_widgets()
+            self._note("")
+            self._show(self._start_frame(), user=False)
+        self._start_follower()
+
+    def close(self) -> None:
+        self._stop.set()
+        for thread in self._threads:
+            thread.join(timeout=self.style.playback.follow_poll_seconds * 2)
+        self.server.stop()
+
+    def wait(self) -> None:
+        """Serve until interrupted (Ctrl-C)."""
+        try:
+            while not self._stop.wait(self.style.playback.follow_poll_seconds):
+                pass
+        except KeyboardInterrupt:
+            pass
+        finally:
+            self.close()
+
+    # ------------------------------------------------------------------ building
+
+    def _aim_camera(self) -> None:
+        position, look_at = self.scene.initial_camera()
+        camera = self.server.initial_camera
+        camera.position = position
+        camera.look_at = look_at
+        camera.fov = np.deg2rad(self.style.scene.camera_fov_deg)
+
+    def _build_gui(self) -> None:
+        gui, style = self.server.gui, self.style
+        gui.set_panel_label("emorl replay")
+        self._title = gui.add_markdown("")
+        if self.target.is_sweep:
+            self._build_sweep_picker()
+        with gui.add_folder("Timeline"):
+            self._play_button = gui.add_button("Play", icon=viser.Icon.PLAYER_PLAY)
+            self._play_button.on_click(lambda _: self.play(not self.playing))
+            labels = [_speed_label(s) for s in style.playback.speeds]
+            self._speed = gui.add_dropdown(
+                "Speed", labels, initial_value=_speed_label(style.playback.default_speed)
+            )
+            self._speed.on_update(self._on_speed)
+            self._slider = gui.add_slider(
+                "Step", min=0, max=max(1, self.replay.n - 1), step=1, initial_value=0
+            )
+            self._slider.on_update(self._on_slider)
+            self._step = gui.add_button_group("Nudge", list(STEP_OPTIONS))
+            self._step.on_click(self._on_step)
+            self._next = gui.add_button_group(
+                "Next", [EVENT_LABELS[k] for k in EVENT_KINDS], hint="Jump forward to the next"
+            )
+            self._next.on_click(lambda event: self._on_jump(event, forward=True))
+            self._previous = gui.add_button_group(
+                "Previous", [EVENT_LABELS[k] for k in EVENT_KINDS], hint="Jump back to the last"
+            )
+            self._previous.on_click(lambda event: self._on_jump(event, forward=False))
+            self._follow = gui.add_checkbox(
+                "Follow live end",
+                initial_value=self.following,
+                hint="While the run is still writing, keep showing its newest rows",
+            )
+            self._follow.on_update(self._on_follow)
+        self._readout = gui.add_markdown("")
+        self._notice = gui.add_markdown("")
+        with gui.add_folder("Display", expand_by_default=False):
+            low, high, step = TRAIL_RANGE
+            trail = gui.add_slider(
+                "Trail (s)", min=low, max=high, step=step, initial_value=style.scene.trail_seconds
+            )
+            trail.on_update(lambda _: self._set_trail(trail.value))
+            low, high, step = WINDOW_RANGE
+            plot_window = gui.add_slider(
+                "Plot window (s)",
+                min=low,
+                max=high,
+                step=step,
+                initial_value=style.plots.window_seconds,
+            )
+            plot_window.on_update(lambda _: self._set_plot_window(plot_window.value))
+            channels = self.replay.names("sensation")
+            self._channel = gui.add_dropdown("Feeling channel", channels or [""])
+            self._channel.on_update(lambda _: self._set_channel(self._channel.value))
+        panel = gui.add_panel()
+        with panel.add_tab("Plots", viser.Icon.CHART_LINE):
+            self.plots = PlotPanel(self.server, self.replay, style.plots)
+        panel.dock_right()
+        panel.set_width(style.plots.panel_width)
+        self._sync_run_widgets()
+
+    def _build_sweep_picker(self) -> None:
+        gui = self.server.gui
+        with gui.add_folder("Sweep"):
+            self._condition = gui.add_dropdown(
+                "Condition", self.target.conditions, initial_value=self.trial.condition
+            )
+            self._seed = gui.add_dropdown(
+                "Seed",
+                [str(s) for s in self.target.seeds(self.trial.condition)],
+                initial_value=str(self.trial.seed),
+            )
+
+        @self._condition.on_update
+        def _(event: viser.GuiEvent) -> None:
+            if event.client is None:
+                return
+            seeds = [str(s) for s in self.target.seeds(self._condition.value)]
+            self._seed.options = seeds
+            self._seed.value = seeds[0]
+            self.select(self._condition.value, int(seeds[0]))
+
+        @self._seed.on_update
+        def _(event: viser.GuiEvent) -> None:
+            if event.client is not None:
+                self.select(self._condition.value, int(self._seed.value))
+
+    def _sync_run_widgets(self) -> None:
+        """Widgets that depend on which run is shown and how far it got."""
+        replay = self.replay
+        self._slider.max = max(1, replay.n - 1)
+        self._follow.visible = replay.running
+        self._follow.value = self.following
+        where = (
+            f"{self.trial.condition}, seed {self.trial.seed}"
+            if self.target.is_sweep
+            else self.trial.folder.name
+        )
+        self._title.content = f"**{where}** · {replay.n} steps ({replay.time[-1]:.1f} s)"
+
+    # ------------------------------------------------------------------ callbacks
+
+    def _on_slider(self, event: viser.GuiEvent) -> None:
+        if event.client is not None:  # the user dragged it; our own updates come as None
+            self.set_frame(int(self._slider.value))
+
+    def _on_speed(self, _: viser.GuiEvent) -> None:
+        self.speed = float(self._speed.value.rstrip("x"))
+
+    def _on_step(self, _: viser.GuiEvent) -> None:
+        amount = STEP_OPTIONS[self._step.value]
+        with self._lock:
+            steps = round(amount / self.replay.dt) if isinstance(amount, float) else amount
+            self._show(self.frame + steps, user=True)
+
+    def _on_jump(self, event: viser.GuiEvent, forward: bool) -> None:
+        label = event.target.value
+        kind = next(k for k, v in EVENT_LABELS.items() if v == label)
+        self.jump(kind, forward)
+
+    def _on_follow(self, event: viser.GuiEvent) -> None:
+        if event.client is None:
+            return
+        with self._lock:
+            self.following = bool(self._follow.value)
+            if self.following:
+                self._show(self.replay.n - 1, user=False)
+
+    def _set_trail(self, seconds: float) -> None:
+        with self._lock:
+            self.scene.trail_seconds = float(seconds)
+            self.scene.show(self.frame)
+
+    def _set_plot_window(self, seconds: float) -> None:
+        with self._lock:
+            self.plots.window_seconds = float(seconds)
+            self._plots_dirty = True
+
+    def _set_channel(self, channel: str) -> None:
+        with self._lock:
+            self.plots.set_channel(channel)
+            self._plots_dirty = True
+
+    # ------------------------------------------------------------------ showing
+
+    def _start_frame(self) -> int:
+        return self.replay.n - 1 if self.following else 0
+
+    def _show(self, frame: int, user: bool) -> None:
+        """Pose the scene at a frame and move the slider; plots follow at their own rate."""
+        last = self.replay.n - 1
+        frame = int(np.clip(frame, 0, last))
+        self.frame = frame
+        self.scene.show(frame)
+        if self._slider.value != frame:
+            self._slider.value = frame
+        if user and self.replay.running:
+            self.following = frame == last
+            self._follow.value = self.following
+        self._plots_dirty = True
+
+    def _note(self, text: str) -> None:
+        self._notice.content = f"*{text}*" if text else ""
+
+    def _refresh_plots(self) -> None:
+        self.plots.show(self.frame)
+        self._readout.content = readout(self.replay, self.frame)
+        self._plots_dirty = False
+
+    def _play_loop(self) -> None:
+        playback = self.style.playback
+        period = 1.0 / playback.render_hz
+        plot_period = 1.0 / playback.plot_hz
+        last_tick = last_plot = time.monotonic()
+        carried = 0.0  # simulated seconds not yet shown (less than one step)
+        while not self._stop.is_set():
+            now = time.monotonic()
+            with self._lock:
+                if self.playing:
+                    carried += (now - last_tick) * self.speed
+                    steps = int(carried / self.replay.dt)
+                    carried -= steps * self.replay.dt
+                    last = self.replay.n - 1
+                    if steps and self.frame < last:
+                        self._show(self.frame + steps, user=False)
+                    elif self.frame >= last and not self.replay.running:
+                        self.play(False)
+                else:
+                    carried = 0.0
+                if self._plots_dirty and now - last_plot >= plot_period:
+                    self._refresh_plots()
+                    last_plot = now
+            last_tick = now
+            self._stop.wait(period)
+
+    # ------------------------------------------------------------------ live runs
+
+    def _start_follower(self) -> None:
+        if not self.replay.running:
+            return
+        thread = threading.Thread(
+            target=self._follow_loop, args=(self._generation, self.trial.folder), daemon=True
+        )
+        self._threads.append(thread)
+        thread.start()
+
+    def _follow_loop(self, generation: int, folder: Path) -> None:
+        """Reload the run whenever it writes; stops once it finished or failed."""
+        watcher = RunWatcher(folder)
+        watcher.changed()
+        while not self._stop.wait(self.style.playback.follow_poll_seconds):
+            if generation != self._generation:
+                return
+            if not watcher.changed():
+                continue
+            try:
+                replay = load_replay(folder, model=(self.replay.model, self.replay.model_xml))
+            except RunFolderError as error:
+                self._note(f"could not reload: {error}")
+                continue
+            with self._lock:
+                if generation != self._generation:
+                    return
+                self.replay = replay
+                self.scene.set_replay(replay)
+                self.plots.set_replay(replay)
+                if not replay.running:
+                    self.following = False
+                self._sync_run_widgets()
+                self._note("" if replay.running else f"run {replay.status['state']}")
+                self._show(replay.n - 1 if self.following else self.frame, user=False)
+            if not replay.running:
+                return
+
+
+def serve(path: Path, host: str = DEFAULT_HOST, port: int = DEFAULT_PORT) -> ViewerApp:
+    """Check PATH (run or sweep folder) completely, then start serving it.
+
+    Every file is read and the MJCF compiled before the server binds a port, so a
+    broken folder raises RunFolderError and nothing listens.
+    """
+    target = open_target(Path(path))
+    trial, replay = first_replay(target)
+    return ViewerApp(target, trial, replay, host=host, port=port)
+
+
+def export_frames(replay: Replay, fps: float, max_frames: int) -> np.ndarray:
+    """Which rows an export shows: `fps` per simulated second, at most `max_frames`."""
+    stride = max(1, int(round(1.0 / (fps * replay.dt))), int(np.ceil(replay.n / max_frames)))
+    frames = np.arange(0, replay.n, stride)
+    if frames[-1] != replay.n - 1:
+        frames = np.append(frames, replay.n - 1)
+    return frames
+
+
+def export_html(
+    path: Path,
+    out: Path,
+    fps: float = EXPORT_FPS,
+    max_frames: int = EXPORT_MAX_FRAMES,
+    style: ViewerStyle | None = None,
+) -> Path:
+    """Write a self-contained HTML replay of the run (a sweep's first trial).
+
+    The 3D scene is recorded through viser's scene serializer, one pose per frame with
+    the recorded time between frames, and embedded with viser's client in one file:
+    it plays, pauses and scrubs in a browser with no server. GUI panels (plots) are
+    not part of a serialized scene.
+    """
+    style = style or ViewerStyle()
+    out = Path(out)
+    if not out.parent.is_dir():
+        raise RunFolderError(f"{out.parent} does not exist; create it or pick another --export")
+    target = open_target(Path(path))
+    _, replay = first_replay(target)
+    server = viser.ViserServer(host=DEFAULT_HOST, port=0, verbose=False)
+    try:
+        server.scene.set_up_direction("+z")
+        scene = ReplayScene(server, replay, style.scene)
+        position, look_at = scene.initial_camera()
+        server.initial_camera.position = position
+        server.initial_camera.look_at = look_at
+        server.initial_camera.fov = np.deg2rad(style.scene.camera_fov_deg)
+        frames = export_frames(replay, fps, max_frames)
+        scene.show(int(frames[0]))
+        serializer = server.get_scene_serializer()
+        for before, after in itertools.pairwise(frames):
+            serializer.insert_sleep(float(replay.time[after] - replay.time[before]))
+            scene.show(int(after))
+        html = serializer.as_html()
+    finally:
+        server.stop()
+    temp = out.with_name(f".{out.name}.{os.getpid()}.tmp")
+    try:
+        temp.write_text(html, encoding="utf-8")
+        os.replace(temp, out)
+    finally:
+        temp.unlink(missing_ok=True)
+    return out

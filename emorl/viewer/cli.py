@@ -1,0 +1,80 @@
+"""`emorl view PATH`: serve a replay of a run or sweep folder, or export one to HTML."""
+
+from __future__ import annotations
+
+import argparse
+import os
+from pathlib import Path
+
+from emorl.experiments.records import RunFolderError
+
+PROG = "emorl view"
+BYTES_PER_MB = 1e6
+
+
+def parser() -> argparse.ArgumentParser:
+    from emorl.viewer.app import DEFAULT_HOST, DEFAULT_PORT, EXPORT_FPS, EXPORT_MAX_FRAMES
+
+    p = argparse.ArgumentParser(
+        prog=PROG,
+        description="Replay a run folder or browse a sweep folder in a web viewer (viser).",
+    )
+    p.add_argument("path", type=Path, help="a run folder (emorl run) or a sweep folder")
+    p.add_argument("--host", default=DEFAULT_HOST, help=f"address to bind (default {DEFAULT_HOST})")
+    p.add_argument(
+        "--port", type=int, default=DEFAULT_PORT, help=f"port (default {DEFAULT_PORT}; next free)"
+    )
+    p.add_argument(
+        "--follow",
+        action="store_true",
+        help="the run is being written: wait for its first rows, then follow it live",
+    )
+    p.add_argument(
+        "--export", type=Path, metavar="OUT.html", help="write a self-contained HTML replay"
+    )
+    p.add_argument(
+        "--export-fps",
+        type=float,
+        default=EXPORT_FPS,
+        help=f"frames per simulated second in the export (default {EXPORT_FPS:g})",
+    )
+    p.add_argument(
+        "--export-max-frames",
+        type=int,
+        default=EXPORT_MAX_FRAMES,
+        help=f"most frames in the export; fps is lowered beyond (default {EXPORT_MAX_FRAMES})",
+    )
+    p.add_argument(
+        "--nice", type=int, default=0, help="lower the viewer's CPU priority by this much"
+    )
+    return p
+
+
+def main(argv: list[str]) -> None:
+    """Parse `argv` (without the program name) and view or export; errors exit in one line."""
+    args = parser().parse_args(argv)
+    if args.export_fps <= 0 or args.export_max_frames < 2:
+        raise SystemExit(f"{PROG}: --export-fps must be > 0 and --export-max-frames >= 2")
+    if args.nice:
+        os.nice(args.nice)
+    from emorl.viewer.app import export_html, serve
+    from emorl.viewer.data import SWEEP_FILE, wait_for_rows
+    from emorl.viewer.style import PlaybackStyle
+
+    try:
+        if args.export is not None:
+            out = export_html(args.path, args.export, args.export_fps, args.export_max_frames)
+            print(f"{PROG}: wrote {out} ({out.stat().st_size / BYTES_PER_MB:.1f} MB)")
+            return
+        if args.follow and not (args.path / SWEEP_FILE).is_file():
+            playback = PlaybackStyle()
+            wait_for_rows(args.path, playback.follow_poll_seconds, playback.appear_timeout_seconds)
+        app = serve(args.path, host=args.host, port=args.port)
+    except RunFolderError as error:
+        raise SystemExit(f"{PROG}: {error}") from None
+    except OSError as error:
+        raise SystemExit(f"{PROG}: {' '.join(str(error).split())}") from None
+    except KeyboardInterrupt:
+        return
+    print(f"{PROG}: serving {args.path} at {app.url} (Ctrl-C to stop)", flush=True)
+    app.wait()

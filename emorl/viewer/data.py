@@ -1,0 +1,352 @@
+"""What the viewer replays: a run folder's rollout, config and MJCF, or a sweep of them.
+
+Everything is read through `emorl.experiments.records`, and checked here, before any
+server starts: a broken folder must fail with one line, not with a half-working page.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import mujoco
+import numpy as np
+import pyarrow as pa
+
+from emorl.experiments import records
+from emorl.experiments.records import RunFolderError
+
+MODEL_FILE = "model.xml"
+"""The run's own flattened MJCF (written by `emorl run`)."""
+SWEEP_FILE = "sweep.json"
+
+REQUIRED_COLUMNS = (
+    "step",
+    "time",
+    "x",
+    "y",
+    "heading",
+    "energy",
+    "reward",
+    "bump",
+    "decision",
+    "deaths",
+    "dominant",
+    "behaviour",
+)
+REQUIRED_BLOCKS = ("ir", "wheel", "lamp_lit", "lamp_window")
+"""Array-valued keys, stored as columns key_0, key_1 ..."""
+
+STRING_COLUMNS = ("dominant", "behaviour")
+EVENT_KINDS = ("decision", "death", "collision", "emotion")
+"""What the timeline can jump to: a learning decision, a death (deaths increments), a
+collision onset (bump) and a change of the dominant emotion."""
+
+_MAX_NAMES_SHOWN = 5
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class Replay:
+    """One run's recorded state, as numpy arrays indexed by control step."""
+
+    folder: Path
+    config: dict[str, Any]
+    status: dict[str, Any]
+    model: mujoco.MjModel
+    model_xml: str
+    columns: dict[str, np.ndarray]
+    """Every numeric and bool column as float64 (bools as 0/1)."""
+    ir: np.ndarray
+    wheel: np.ndarray
+    lamp_lit: np.ndarray
+    lamp_window: np.ndarray
+    dominant: np.ndarray
+    behaviour: np.ndarray
+    events: dict[str, np.ndarray]
+    """Sorted frame indices of each kind in EVENT_KINDS."""
+
+    @property
+    def n(self) -> int:
+        return len(self.time)
+
+    @property
+    def time(self) -> np.ndarray:
+        return self.columns["time"]
+
+    @property
+    def dt(self) -> float:
+        """Seconds per control step, from the config (the rollout may hold one row)."""
+        return float(self.config.get("task", {}).get("control_timestep", 0.0)) or float(
+            np.median(np.diff(self.time)) if self.n > 1 else 1.0
+        )
+
+    @property
+    def running(self) -> bool:
+        return self.status["state"] == records.STATE_RUNNING
+
+    def names(self, prefix: str) -> list[str]:
+        """Names after `prefix_` in column order: names('emotion') -> ['happiness', ...]."""
+        start = f"{prefix}_"
+        return [key[len(start) :] for key in self.columns if key.startswith(start)]
+
+    def frame_at(self, seconds: float) -> int:
+        """The last frame at or before a simulated time."""
+        index = int(np.searchsorted(self.time, seconds, side="right")) - 1
+        return int(np.clip(index, 0, self.n - 1))
+
+
+def _missing_columns(table: pa.Table) -> list[str]:
+    names = set(table.column_names)
+    missing = [name for name in REQUIRED_COLUMNS if name not in names]
+    missing += [f"{key}_0" for key in REQUIRED_BLOCKS if f"{key}_0" not in names]
+    return missing
+
+
+def _events(columns: dict[str, np.ndarray], dominant: np.ndarray) -> dict[str, np.ndarray]:
+    deaths = columns["deaths"]
+    changed = np.flatnonzero(dominant[1:] != dominant[:-1]) + 1
+    return {
+        "decision": np.flatnonzero(columns["decision"] > 0),
+        "death": np.flatnonzero(np.diff(deaths, prepend=deaths[:1]) > 0),
+        "collision": np.flatnonzero(columns["bump"] > 0),
+        "emotion": changed,
+    }
+
+
+def load_model(folder: Path) -> tuple[mujoco.MjModel, str]:
+    """Compile the run's own MJCF; a missing or malformed file is a one-line error."""
+    path = Path(folder) / MODEL_FILE
+    try:
+        xml = path.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise RunFolderError(
+            f"{path} does not exist; the viewer rebuilds the scene from it, re-run to write it"
+        ) from None
+    except (OSError, UnicodeDecodeError) as error:
+        raise RunFolderError(f"{path} cannot be read ({error})") from error
+    try:
+        model = mujoco.MjModel.from_xml_string(xml)
+    except ValueError as error:
+        detail = " ".join(str(error).split())
+        raise RunFolderError(f"{path} is not valid MJCF ({detail}); restore or re-run") from error
+    return model, xml
+
+
+def load_replay(folder: Path, model: tuple[mujoco.MjModel, str] | None = None) -> Replay:
+    """Read and check one run folder; `model` reuses an already compiled MJCF (live reloads)."""
+    folder = Path(folder)
+    status = records.read_status(folder)
+    config = records.read_json(folder / records.CONFIG_FILE)
+    mj_model, xml = model if model is not None else load_model(folder)
+    table = records.load_rollout(folder)
+    where = folder / (records.ROLLOUT_FILE if status["state"] == "finished" else records.PARTS_DIR)
+    if table.num_rows == 0:
+        raise RunFolderError(f"{where} has no rows; wait for the run or re-run it")
+    missing = _missing_columns(table)
+    if missing:
+        raise RunFolderError(
+            f"{where} lacks columns {missing[:_MAX_NAMES_SHOWN]}; it was not written by"
+            " this version of emorl run, re-run it"
+        )
+    columns: dict[str, np.ndarray] = {}
+    for name, column in zip(table.column_names, table.columns, strict=True):
+        if name in STRING_COLUMNS:
+            continue
+        if pa.types.is_integer(column.type) or pa.types.is_floating(column.type):
+            columns[name] = column.to_numpy().astype(np.float64)
+        elif pa.types.is_boolean(column.type):
+            columns[name] = column.to_numpy(zero_copy_only=False).astype(np.float64)
+    dominant = np.asarray(table.column("dominant").to_pylist(), dtype=object)
+    behaviour = np.asarray(table.column("behaviour").to_pylist(), dtype=object)
+    return Replay(
+        folder=folder,
+        config=config,
+        status=status,
+        model=mj_model,
+        model_xml=xml,
+        columns=columns,
+        ir=records.column_block(table, "ir").astype(np.float64),
+        wheel=records.column_block(table, "wheel").astype(np.float64),
+        lamp_lit=records.column_block(table, "lamp_lit").astype(bool),
+        lamp_window=records.column_block(table, "lamp_window").astype(np.float64),
+        dominant=dominant,
+        behaviour=behaviour,
+        events=_events(columns, dominant),
+    )
+
+
+def next_event(replay: Replay, kind: str, frame: int, forward: bool = True) -> int | None:
+    """The frame of the next (or previous) event of `kind` after `frame`, or None."""
+    frames = replay.events[kind]
+    if forward:
+        index = int(np.searchsorted(frames, frame, side="right"))
+        return int(frames[index]) if index < len(frames) else None
+    index = int(np.searchsorted(frames, frame, side="left")) - 1
+    return int(frames[index]) if index >= 0 else None
+
+
+# --------------------------------------------------------------------------- sweeps
+
+
+@dataclasses.dataclass(frozen=True)
+class Trial:
+    """One run of a sweep (or the single run of a run folder)."""
+
+    condition: str
+    seed: int
+    folder: Path
+
+
+@dataclasses.dataclass(frozen=True)
+class Target:
+    """What `emorl view PATH` opened: one run folder, or a sweep's trials."""
+
+    path: Path
+    trials: tuple[Trial, ...]
+    is_sweep: bool
+
+    @property
+    def conditions(self) -> list[str]:
+        return list(dict.fromkeys(trial.condition for trial in self.trials))
+
+    def seeds(self, condition: str) -> list[int]:
+        return [trial.seed for trial in self.trials if trial.condition == condition]
+
+    def trial(self, condition: str, seed: int) -> Trial:
+        for trial in self.trials:
+            if trial.condition == condition and trial.seed == seed:
+                return trial
+        raise RunFolderError(f"{self.path}: no trial with condition {condition!r}, seed {seed}")
+
+
+def _read_sweep(path: Path) -> Target:
+    sweep_file = path / SWEEP_FILE
+    sweep = records.read_json(sweep_file)
+    entries = sweep.get("trials")
+    if not isinstance(entries, list) or not entries:
+        raise RunFolderError(f"{sweep_file} has no trials list; restore it or re-run the sweep")
+    trials = []
+    for i, entry in enumerate(entries):
+        ok = (
+            isinstance(entry, dict)
+            and isinstance(entry.get("condition"), str)
+            and isinstance(entry.get("seed"), int)
+            and not isinstance(entry.get("seed"), bool)
+            and isinstance(entry.get("folder"), str)
+        )
+        if not ok:
+            raise RunFolderError(
+                f"{sweep_file}: trials[{i}] needs a condition (str), seed (int) and folder"
+                " (str); restore it or re-run the sweep"
+            )
+        trials.append(Trial(entry["condition"], entry["seed"], path / entry["folder"]))
+    return Target(path, tuple(trials), is_sweep=True)
+
+
+def open_target(path: Path) -> Target:
+    """Tell a sweep folder (sweep.json) from a run folder (status.json), or fail in one line."""
+    path = Path(path)
+    if not path.exists():
+        raise RunFolderError(f"{path} does not exist; point at a run folder or a sweep folder")
+    if not path.is_dir():
+        raise RunFolderError(f"{path} is not a folder; point at a run folder or a sweep folder")
+    if (path / SWEEP_FILE).is_file():
+        return _read_sweep(path)
+    if not (path / records.STATUS_FILE).is_file():
+        raise RunFolderError(
+            f"{path} is neither a run folder (no {records.STATUS_FILE}) nor a sweep folder"
+            f" (no {SWEEP_FILE}); point at a folder written by emorl run or emorl sweep"
+        )
+    seed = 0
+    metadata = path / records.METADATA_FILE
+    if metadata.is_file():
+        value = records.read_json(metadata).get("seed", 0)
+        seed = value if isinstance(value, int) else 0
+    return Target(path, (Trial(path.name or str(path), seed, path),), is_sweep=False)
+
+
+def first_replay(target: Target) -> tuple[Trial, Replay]:
+    """The first trial that loads; if none does, the first trial's error."""
+    first_error: RunFolderError | None = None
+    for trial in target.trials:
+        try:
+            return trial, load_replay(trial.folder)
+        except RunFolderError as error:
+            if not target.is_sweep:
+                raise
+            first_error = first_error or error
+    raise RunFolderError(f"no trial of sweep {target.path} can be shown yet ({first_error})")
+
+
+# --------------------------------------------------------------------------- live runs
+
+
+def _signature(folder: Path) -> tuple[Any, ...]:
+    """Cheap fingerprint of what a run has written: changes whenever new rows land."""
+    status = records.read_status(folder)
+    parts_dir = folder / records.PARTS_DIR
+    parts = sorted(p.name for p in parts_dir.iterdir()) if parts_dir.is_dir() else []
+    merged = folder / records.ROLLOUT_FILE
+    mtime = merged.stat().st_mtime_ns if merged.exists() else 0
+    return status["state"], status["rows"], tuple(parts), mtime
+
+
+class RunWatcher:
+    """Polls a run folder's status.json and rollout parts; the viewer only reads files."""
+
+    def __init__(self, folder: Path):
+        self.folder = Path(folder)
+        self._last: tuple[Any, ...] | None = None
+
+    def changed(self) -> bool:
+        """Whether the run wrote something since the last call (the first call: True)."""
+        try:
+            signature = _signature(self.folder)
+        except (RunFolderError, OSError):
+            return False  # mid-write or mid-merge: look again at the next poll
+        if signature == self._last:
+            return False
+        self._last = signature
+        return True
+
+
+def wait_for_rows(
+    folder: Path,
+    poll_seconds: float,
+    appear_timeout: float,
+    say: Callable[[str], None] = print,
+) -> None:
+    """Block until a run folder being written has a model and its first rollout rows.
+
+    Used by `--follow`, which `emorl run --view` starts before the run has written
+    anything. Returns at once for a folder that already has rows; raises if the folder
+    never appears or the run ends without rows.
+    """
+    folder = Path(folder)
+    started = time.monotonic()
+    said = False
+    while True:
+        if (folder / records.STATUS_FILE).is_file():
+            status = records.read_status(folder)
+            has_rows = (folder / records.ROLLOUT_FILE).exists() or any(
+                (folder / records.PARTS_DIR).glob("part-*.parquet")
+            )
+            if has_rows and (folder / MODEL_FILE).is_file():
+                return
+            if status["state"] != records.STATE_RUNNING:
+                raise RunFolderError(
+                    f"{folder}: the run is {status['state']} with no rollout rows"
+                    f" ({status.get('error') or 'no error recorded'}); nothing to show"
+                )
+        elif time.monotonic() - started > appear_timeout:
+            raise RunFolderError(
+                f"{folder} did not become a run folder within {appear_timeout:.0f} s;"
+                " check the path"
+            )
+        if not said:
+            say(f"emorl view: waiting for {folder} to write its first rows ...")
+            said = True
+        time.sleep(poll_seconds)

@@ -1,0 +1,43 @@
+"""Start a viewer beside a run, in its own process, so the run never waits for it."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
+
+BACKGROUND_HOST = "127.0.0.1"
+BACKGROUND_PORT = 8080
+BACKGROUND_NICENESS = 10
+"""The viewer yields the CPU to the run it follows."""
+
+
+def viewer_command(
+    folder: Path, host: str = BACKGROUND_HOST, port: int = BACKGROUND_PORT
+) -> list[str]:
+    """The command line `launch_background` runs."""
+    return [
+        sys.executable,
+        "-m",
+        "emorl.viewer",
+        str(folder),
+        "--follow",
+        "--host",
+        host,
+        "--port",
+        str(port),
+        "--nice",
+        str(BACKGROUND_NICENESS),
+    ]
+
+
+def launch_background(
+    folder: Path, host: str = BACKGROUND_HOST, port: int = BACKGROUND_PORT
+) -> subprocess.Popen:
+    """Start `python -m emorl.viewer FOLDER --follow` and return at once.
+
+    The viewer waits for the run's first rows, prints its URL, then follows the run by
+    reading its files only. It shares the terminal (and so Ctrl-C) with the caller and
+    keeps serving after the run ends; stop it with `.terminate()`.
+    """
+    return subprocess.Popen(viewer_command(Path(folder), host, port), stdin=subprocess.DEVNULL)

@@ -1,0 +1,282 @@
+"""Plots synchronized with the replay: uPlot panels that slide with the timeline.
+
+Each refresh sends a window of simulated time around the current frame, subsampled to
+a fixed number of points, with a vertical "now" line. uPlot's aligned mode has one x
+per sample, so the line is three extra samples at the current time on a hidden 0..1
+scale (below, above, below its range: uPlot clips to the plot area); the data series
+get interpolated values there, so nothing else changes.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import viser
+import viser.uplot as uplot
+
+from emorl.viewer.data import Replay
+from emorl.viewer.style import (
+    BEHAVIOUR_RGB,
+    CHANNEL_RGB,
+    EMOTION_RGB,
+    FALLBACK_RGB,
+    PlotStyle,
+    Rgb,
+    css,
+)
+
+CURSOR_SCALE = "now"
+CURSOR_LOW, CURSOR_HIGH = -1.0, 2.0
+"""Values of the now-line samples: outside the cursor scale's 0..1 so it spans the plot."""
+CURSOR_RANGE = (0.0, 1.0)
+CURSOR_SAMPLES = 3
+UNIT_RANGE = (0.0, 1.0)
+"""Emotion intensities and energy live in 0..1; a fixed axis keeps panels comparable."""
+CHOSEN_WIDTH_FACTOR = 3.0
+CHOSEN_ALPHA = 0.35
+"""The Q value of the behaviour that ran is drawn wide and faint under the others."""
+
+
+@dataclasses.dataclass(frozen=True)
+class Line:
+    """One plotted series: a rollout column, or a constant (a threshold)."""
+
+    label: str
+    rgb: Rgb
+    column: str = ""
+    constant: float | None = None
+    dashed: bool = False
+    wide: bool = False
+
+
+@dataclasses.dataclass(frozen=True)
+class Chart:
+    title: str
+    lines: tuple[Line, ...]
+    y_range: tuple[float, float] | None = None
+
+
+def emotion_chart(replay: Replay, style: PlotStyle) -> Chart:
+    threshold = replay.config.get("mind", {}).get("emotions", {}).get("selection_threshold")
+    lines = [
+        Line(name, EMOTION_RGB.get(name, FALLBACK_RGB), f"emotion_{name}")
+        for name in replay.names("emotion")
+    ]
+    if threshold is not None:
+        lines.append(Line("threshold", style.threshold_rgb, constant=float(threshold), dashed=True))
+    return Chart("Emotion intensities", tuple(lines), UNIT_RANGE)
+
+
+def feeling_chart(replay: Replay, channel: str) -> Chart:
+    names = replay.names("sensation")
+    rgb = CHANNEL_RGB[names.index(channel) % len(CHANNEL_RGB)] if channel in names else FALLBACK_RGB
+    return Chart(
+        f"Feeling vs sensation: {channel}",
+        (
+            Line("sensation", rgb, f"sensation_{channel}", dashed=True),
+            Line("feeling", rgb, f"feeling_{channel}"),
+        ),
+    )
+
+
+def hormone_chart(replay: Replay) -> Chart:
+    names = replay.names("hormone")
+    lines = tuple(
+        Line(name, CHANNEL_RGB[i % len(CHANNEL_RGB)], f"hormone_{name}")
+        for i, name in enumerate(names)
+    )
+    return Chart("Hormones", lines)
+
+
+def energy_chart(replay: Replay) -> Chart:
+    return Chart("Energy", (Line("energy", EMOTION_RGB["happiness"], "energy"),), UNIT_RANGE)
+
+
+def reward_chart(replay: Replay) -> Chart:
+    return Chart("Reward", (Line("reward", EMOTION_RGB["sadness"], "reward"),))
+
+
+CHOSEN_COLUMN = "q_chosen"
+"""Derived column: the Q value of the behaviour running at each step."""
+
+
+def q_chart(replay: Replay, style: PlotStyle) -> Chart:
+    lines = [
+        Line(name, BEHAVIOUR_RGB.get(name, FALLBACK_RGB), f"q_{name}") for name in replay.names("q")
+    ]
+    lines.append(Line("running", style.cursor_rgb, CHOSEN_COLUMN, wide=True))
+    return Chart("Q values (wide: behaviour running)", tuple(lines))
+
+
+def chosen_q(replay: Replay) -> np.ndarray:
+    """Q of the running behaviour per step (NaN where the behaviour has no Q column)."""
+    out = np.full(replay.n, np.nan)
+    for name in replay.names("q"):
+        rows = replay.behaviour == name
+        out[rows] = replay.columns[f"q_{name}"][rows]
+    return out
+
+
+def has_q(replay: Replay) -> bool:
+    """Baselines record NaN Q values: their Q plot is hidden."""
+    return any(np.isfinite(replay.columns[f"q_{name}"]).any() for name in replay.names("q"))
+
+
+def window(replay: Replay, frame: int, seconds: float, style: PlotStyle) -> np.ndarray:
+    """Frame indices shown around `frame`: a window of simulated time, subsampled."""
+    steps = max(2, int(round(seconds / replay.dt)))
+    start = frame - int(round(steps * style.window_past))
+    start = int(np.clip(start, 0, max(0, replay.n - steps)))
+    stop = min(replay.n, start + steps)
+    stride = max(1, int(np.ceil((stop - start) / style.max_points)))
+    return np.arange(start, stop, stride)
+
+
+def chart_data(
+    replay: Replay, chart: Chart, extra: dict[str, np.ndarray], index: np.ndarray, frame: int
+) -> tuple[np.ndarray, ...]:
+    """(x, *lines, now-line) for uPlot, with the now-line samples inserted in time order."""
+    times = replay.time[index]
+    now = float(replay.time[frame])
+    at = int(np.searchsorted(times, now, side="right"))
+    x = np.insert(times, at, [now] * CURSOR_SAMPLES)
+    out = [x]
+    for line in chart.lines:
+        if line.constant is not None:
+            out.append(np.full(len(x), line.constant))
+            continue
+        column = extra[line.column] if line.column in extra else replay.columns[line.column]
+        values = column[index]
+        current = float(column[frame])
+        out.append(np.insert(values, at, [current] * CURSOR_SAMPLES))
+    cursor = np.full(len(x), CURSOR_LOW)
+    cursor[at + 1] = CURSOR_HIGH
+    out.append(cursor)
+    return tuple(out)
+
+
+def chart_series(chart: Chart, style: PlotStyle) -> tuple[uplot.Series, ...]:
+    series: list[uplot.Series] = [uplot.Series(label="time (s)")]
+    for line in chart.lines:
+        entry = uplot.Series(label=line.label, stroke=css(line.rgb), width=style.line_width)
+        if line.dashed:
+            entry["dash"] = style.dash
+        if line.wide:
+            entry["width"] = style.line_width * CHOSEN_WIDTH_FACTOR
+            entry["stroke"] = css(line.rgb, CHOSEN_ALPHA)
+        series.append(entry)
+    series.append(
+        uplot.Series(
+            label="now",
+            stroke=css(style.cursor_rgb),
+            width=style.line_width,
+            scale=CURSOR_SCALE,
+            auto=False,
+            points=uplot.Series_Points(show=False),
+        )
+    )
+    return tuple(series)
+
+
+def chart_scales(chart: Chart) -> dict[str, uplot.Scale]:
+    scales: dict[str, uplot.Scale] = {
+        "x": uplot.Scale(time=False),
+        CURSOR_SCALE: uplot.Scale(range=CURSOR_RANGE),
+    }
+    if chart.y_range is not None:
+        scales["y"] = uplot.Scale(range=chart.y_range)
+    return scales
+
+
+class PlotPanel:
+    """The plot handles of one viewer, refreshed from the current replay and frame."""
+
+    def __init__(self, server: viser.ViserServer, replay: Replay, style: PlotStyle | None = None):
+        self.server = server
+        self.style = style or PlotStyle()
+        self.window_seconds = self.style.window_seconds
+        names = replay.names("sensation")
+        self.channel = names[0] if names else ""
+        self.replay = replay
+        self.charts = self._charts(replay)
+        self.extra = {CHOSEN_COLUMN: chosen_q(replay)}
+        self.handles: dict[str, viser.GuiUplotHandle] = {}
+        index = window(replay, 0, self.window_seconds, self.style)
+        for key, chart in self.charts.items():
+            self.handles[key] = server.gui.add_uplot(
+                data=chart_data(replay, chart, self.extra, index, 0),
+                series=chart_series(chart, self.style),
+                title=chart.title,
+                scales=chart_scales(chart),
+                legend=uplot.Legend(show=True, live=False),
+                height=self.style.height,
+                aspect=2.0,
+            )
+        self.handles["q"].visible = has_q(replay)
+
+    def _charts(self, replay: Replay) -> dict[str, Chart]:
+        return {
+            "emotion": emotion_chart(replay, self.style),
+            "feeling": feeling_chart(replay, self.channel),
+            "hormone": hormone_chart(replay),
+            "energy": energy_chart(replay),
+            "reward": reward_chart(replay),
+            "q": q_chart(replay, self.style),
+        }
+
+    def set_replay(self, replay: Replay) -> None:
+        """New rows or another run: charts keep their handles, lines follow the columns."""
+        self.replay = replay
+        self.extra = {CHOSEN_COLUMN: chosen_q(replay)}
+        charts = self._charts(replay)
+        for key, chart in charts.items():
+            if chart != self.charts.get(key):
+                handle = self.handles[key]
+                handle.series = chart_series(chart, self.style)
+                handle.title = chart.title
+                handle.scales = chart_scales(chart)
+        self.charts = charts
+        self.handles["q"].visible = has_q(replay)
+
+    def set_channel(self, channel: str) -> None:
+        self.channel = channel
+        self.set_replay(self.replay)
+
+    def show(self, frame: int) -> None:
+        replay = self.replay
+        index = window(replay, frame, self.window_seconds, self.style)
+        with self.server.atomic():
+            for key, chart in self.charts.items():
+                handle = self.handles[key]
+                if handle.visible:
+                    handle.data = chart_data(replay, chart, self.extra, index, frame)
+
+
+def readout(replay: Replay, frame: int) -> str:
+    """Markdown of the values at the current frame, for reading what the plots show."""
+    c = replay.columns
+    emotions = " · ".join(f"{n} {c[f'emotion_{n}'][frame]:.2f}" for n in replay.names("emotion"))
+    q = " · ".join(
+        f"{n} {c[f'q_{n}'][frame]:+.3f}"
+        for n in replay.names("q")
+        if np.isfinite(c[f"q_{n}"][frame])
+    )
+    status = replay.status["state"]
+    collisions = c["collisions"][frame] if "collisions" in c else c["bump"][: frame + 1].sum()
+    return "\n".join(
+        [
+            f"**t = {replay.time[frame]:.2f} s** (step {int(c['step'][frame])} of {replay.n},"
+            f" run {status})",
+            "",
+            f"**{replay.dominant[frame]}**, running **{replay.behaviour[frame]}**"
+            + (" (decision)" if c["decision"][frame] else ""),
+            "",
+            f"energy {c['energy'][frame]:.3f} · reward {c['reward'][frame]:+.3f}"
+            f" · deaths {int(c['deaths'][frame])} · collisions {int(collisions)}",
+            "",
+            f"emotions: {emotions}",
+            "",
+            f"Q: {q or 'none (baseline controller)'}",
+        ]
+    )

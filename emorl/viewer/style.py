@@ -1,0 +1,117 @@
+"""Colours, sizes and rates of the viewer, in one place so they can be tuned together."""
+
+from __future__ import annotations
+
+import dataclasses
+
+Rgb = tuple[int, int, int]
+
+EMOTION_RGB: dict[str, Rgb] = {
+    "happiness": (230, 180, 30),
+    "sadness": (60, 110, 220),
+    "fear": (150, 80, 200),
+    "anger": (215, 50, 40),
+    "neutral": (150, 150, 150),
+}
+"""One colour per dominant state, shared by the trail, the label and the emotion plot."""
+
+FALLBACK_RGB: Rgb = (120, 120, 120)
+"""For a dominant state or behaviour that a future mind may add and this table lacks."""
+
+BEHAVIOUR_RGB: dict[str, Rgb] = {
+    "avoid": (215, 90, 40),
+    "seek": (40, 160, 90),
+    "wall": (70, 110, 200),
+}
+
+CHANNEL_RGB: tuple[Rgb, ...] = (
+    (215, 50, 40),
+    (150, 80, 200),
+    (230, 150, 30),
+    (200, 60, 140),
+    (40, 160, 90),
+    (30, 150, 190),
+    (230, 190, 30),
+    (100, 100, 100),
+)
+"""Colours of the eight sensation channels (hunger, pain, ... proximity), in rollout order."""
+
+
+def css(rgb: Rgb, alpha: float = 1.0) -> str:
+    """A CSS colour for uPlot, which takes strings."""
+    return f"rgba({rgb[0]}, {rgb[1]}, {rgb[2]}, {alpha})"
+
+
+@dataclasses.dataclass(frozen=True)
+class SceneStyle:
+    """How the 3D replay draws the recorded state on top of the MJCF geometry."""
+
+    ir_stops: tuple[Rgb, ...] = ((90, 110, 130), (250, 210, 40), (235, 40, 30))
+    """IR ray colour from count 0 (nothing in range) through half range to the table's
+    maximum (touching), evenly spaced."""
+    ir_thickness: float = 0.0012
+    """Ray thickness (m): thin next to the 55 mm robot, still visible from above."""
+    lamp_dark_rgb: Rgb = (75, 65, 55)
+    """An emptied lamp: dull brown, so lit lamps (model colour) stand out."""
+    halo_scale: float = 1.8
+    """Glow sphere around a lit lamp, in lamp radii."""
+    halo_opacity: float = 0.25
+    odour_rgb: Rgb = (120, 200, 90)
+    """The odour disc of a releasing lamp."""
+    odour_opacity: float = 0.18
+    odour_thickness: float = 0.001
+    """Disc height (m); drawn just above the floor so it never hides the robot."""
+    floor_cell: float = 0.1
+    """Floor grid cell (m): 10 cm squares give the eye a scale."""
+    floor_line_rgb: Rgb = (110, 110, 115)
+    trail_seconds: float = 60.0
+    """How much of the past the trail shows by default (adjustable in the GUI)."""
+    trail_max_points: int = 600
+    """Trail points sent per frame at most: the trail is subsampled beyond this."""
+    trail_thickness: float = 0.002
+    trail_height: float = 0.0015
+    """Trail z (m), just above the floor."""
+    label_height: float = 0.05
+    """Height (m) of the state label above the robot's origin."""
+    camera_elevation_deg: float = 55.0
+    """Initial camera: looking down on the arena from the south at this elevation."""
+    camera_distance: float = 1.7
+    """Initial camera distance in arena half-widths."""
+    camera_fov_deg: float = 45.0
+
+
+@dataclasses.dataclass(frozen=True)
+class PlotStyle:
+    """How the synchronized plots look and how often they refresh."""
+
+    window_seconds: float = 60.0
+    """Default span of simulated time the plots show (adjustable in the GUI)."""
+    window_past: float = 0.75
+    """Fraction of the window before the cursor; the rest shows what comes next."""
+    max_points: int = 400
+    """Points per series sent per refresh at most: plots are subsampled beyond this."""
+    height: int = 170
+    """Plot height in pixels."""
+    line_width: float = 1.5
+    cursor_rgb: Rgb = (20, 20, 20)
+    threshold_rgb: Rgb = (120, 120, 120)
+    dash: tuple[float, ...] = (6.0, 4.0)
+    """Dash pattern of thresholds and sensations (feelings are solid)."""
+    panel_width: int = 460
+    """Width of the plot panel docked on the right (px)."""
+
+
+@dataclasses.dataclass(frozen=True)
+class PlaybackStyle:
+    """Timing of playback, plots and live following."""
+
+    render_hz: float = 30.0
+    """Scene updates per second of wall time while playing."""
+    plot_hz: float = 8.0
+    """Plot and readout refreshes per second while playing: enough to read, cheap to send."""
+    speeds: tuple[float, ...] = (0.25, 0.5, 1.0, 2.0, 4.0, 8.0, 16.0, 32.0)
+    default_speed: float = 1.0
+    follow_poll_seconds: float = 1.0
+    """How often a live viewer checks status.json for new rows (it only reads files)."""
+    appear_timeout_seconds: float = 60.0
+    """How long `--follow` waits for a run folder that does not exist yet."""

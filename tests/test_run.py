@@ -1,0 +1,167 @@
+"""`emorl run`: the run folder, determinism, crash safety and bad input."""
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import pytest
+
+from emorl.experiments import records
+from emorl.experiments.config import RunConfig, parse_cli, replace
+from emorl.experiments.run import run
+
+QUICK = {"quick": True, "quick_duration": 10.0, "progress": False, "chunk_rows": 100}
+
+
+def quick_run(tmp_path, name, **changes):
+    return run(replace(RunConfig(), {**QUICK, "out": str(tmp_path / name), **changes}))
+
+
+def test_quick_run_writes_a_complete_run_folder(tmp_path):
+    folder = quick_run(tmp_path, "run")
+    for name in ("config.json", "metadata.json", "status.json", "summary.json", "model.xml"):
+        assert (folder / name).is_file(), name
+    assert records.read_status(folder)["state"] == "finished"
+    table = records.load_rollout(folder)
+    assert table.num_rows == 500  # 10 s at 20 ms
+    for column in (
+        "time",
+        "x",
+        "y",
+        "heading",
+        "command_0",
+        "ir_7",
+        "light_0",
+        "energy",
+        "sensation_pain",
+        "feeling_hunger",
+        "hormone_pain",
+        "emotion_fear",
+        "dominant",
+        "behaviour",
+        "decision",
+        "reward",
+        "q_seek",
+        "lamp_lit_2",
+    ):
+        assert column in table.column_names, column
+    summary = json.loads((folder / "summary.json").read_text())
+    for key in (
+        "deaths_per_hour",
+        "mean_energy",
+        "collisions_per_hour",
+        "switches_per_hour",
+        "time_per_emotion",
+        "eaten_per_hour",
+        "decisions_per_hour",
+        "learning_curve",
+    ):
+        assert key in summary, key
+    assert abs(sum(summary["time_per_emotion"].values()) - 1.0) < 1e-9
+    metadata = json.loads((folder / "metadata.json").read_text())
+    assert len(metadata["model_sha256"]) == 64 and metadata["seed"] == 0
+    for name in ("energy_emotions.png", "behaviour_timeline.png", "learning_curve.png"):
+        assert (folder / "figures" / name).stat().st_size > 1000
+    config = json.loads((folder / "config.json").read_text())
+    assert config["mind"]["controller"]["reward"] == "emotion"
+
+
+def test_same_config_and_seed_give_the_same_parquet_bytes(tmp_path):
+    a = quick_run(tmp_path, "a", figures=False)
+    b = quick_run(tmp_path, "b", figures=False)
+    c = quick_run(tmp_path, "c", figures=False, seed=1)
+    data = (a / "rollout.parquet").read_bytes()
+    assert data == (b / "rollout.parquet").read_bytes()
+    assert data != (c / "rollout.parquet").read_bytes()
+
+
+def test_an_existing_folder_is_never_overwritten_unless_asked(tmp_path):
+    folder = quick_run(tmp_path, "run", figures=False)
+    before = (folder / "rollout.parquet").read_bytes()
+    with pytest.raises(records.RunFolderError, match="already exists"):
+        quick_run(tmp_path, "run", figures=False)
+    assert (folder / "rollout.parquet").read_bytes() == before
+    quick_run(tmp_path, "run", figures=False, overwrite=True, seed=3)
+    assert (folder / "rollout.parquet").read_bytes() != before
+
+
+def test_a_killed_run_leaves_a_readable_rollout_and_says_it_did_not_finish(tmp_path):
+    folder = tmp_path / "killed"
+    command = [
+        sys.executable,
+        "-m",
+        "emorl.cli",
+        "run",
+        "--out",
+        str(folder),
+        "--duration",
+        "600",
+        "--chunk-rows",
+        "50",
+        "--no-progress",
+    ]
+    child = subprocess.Popen(command, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    try:
+        deadline = time.time() + 60
+        while time.time() < deadline:
+            status = folder / records.STATUS_FILE
+            if status.exists() and records.read_status(folder).get("rows", 0) >= 100:
+                break
+            time.sleep(0.2)
+        else:
+            pytest.fail("the run wrote no rows in 60 s")
+    finally:
+        os.kill(child.pid, signal.SIGKILL)
+        child.wait()
+    assert not records.run_is_finished(folder)
+    assert records.read_status(folder)["state"] == "running"
+    table = records.load_rollout(folder)
+    assert table.num_rows >= 100 and table.num_rows % 50 == 0
+    assert table.column("step").to_pylist() == list(range(table.num_rows))
+
+
+@pytest.mark.parametrize(
+    "args, message",
+    [
+        (["--bogus", "1"], "unknown option --bogus"),
+        (["--reward", "x"], "did you mean --mind.controller.reward"),
+        (["--mind.controller.reward", "foo"], "choose one of emotion, sensation"),
+        (["--mind.controller.trigger", "sometimes"], "choose one of emotion, interval, step"),
+        (["--seed", "abc"], "--seed 'abc': must be an integer"),
+        (["--duration", "-5"], "duration = -5.0: must be > 0"),
+        (["--task.model", "missing.xml"], "missing.xml: file not found"),
+    ],
+)
+def test_bad_options_get_one_line_errors(tmp_path, args, message):
+    out = tmp_path / "never"
+    result = subprocess.run(
+        [sys.executable, "-m", "emorl.cli", "run", "--out", str(out), *args],
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
+    assert result.returncode != 0
+    lines = result.stderr.strip().splitlines()
+    assert len(lines) == 1, result.stderr
+    assert message in lines[0]
+
+
+def test_every_config_field_is_an_option():
+    changes = parse_cli(
+        [
+            "--mind.learner.temperature",
+            "0.3",
+            "--no-record",
+            "--task.light_model",
+            "khepera-simulator",
+            "--mind.controller.actions",
+            "[[1, 1], [0.5, -0.5]]",
+        ]
+    )
+    config = replace(RunConfig(), changes)
+    assert config.mind.learner.temperature == 0.3 and config.record is False
+    assert config.task.light_model == "khepera-simulator"
+    assert config.mind.controller.actions == ((1.0, 1.0), (0.5, -0.5))

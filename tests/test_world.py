@@ -1,0 +1,350 @@
+"""The body, the world and the task: fidelity, stability, food rules, determinism, bad input.
+
+Fidelity targets come from `emorl.world.fidelity.table()`, the same table the tool
+prints, so the tests and the printed figures cannot disagree.
+"""
+
+from __future__ import annotations
+
+import shutil
+from pathlib import Path
+
+import mujoco as mj
+import numpy as np
+import pytest
+
+from emorl.world import fidelity
+from emorl.world.khepera import ARENA_XML, KheperaPhysics, ModelError, load_physics
+from emorl.world.sensing import Light
+from emorl.world.task import TaskConfig, make_environment
+
+CONFIG = TaskConfig()
+STEPS_PER_SECOND = round(1.0 / CONFIG.control_timestep)
+
+STABLE_MINUTES = 10.0
+"""Simulated minutes of random driving the stability test covers (SPEC 2)."""
+COMMAND_HOLD = 0.5
+"""Seconds each random wheel command is held."""
+HEIGHT_TOLERANCE = 1e-3
+"""m the robot's frame may move off one wheel radius above the floor (soft contacts)."""
+WALL_SLACK = 2e-3
+"""m a body may press into a wall (soft contacts) and still count as inside the arena."""
+LAMP_GAP = 2e-3
+"""m between the robot's rim and a lamp when parked by it without touching."""
+REFILL_DISTANCE = 0.06
+"""m from a lamp's centre at which the front sensor watches it go dark and relight."""
+FLOAT_TOLERANCE = 1e-12
+"""Energy bookkeeping is plain float arithmetic: it must match to rounding."""
+
+
+def _rows(*manoeuvres: str) -> list[fidelity.Check]:
+    return [c for c in fidelity.table() if c.manoeuvre in manoeuvres]
+
+
+@pytest.fixture(scope="module")
+def rig() -> fidelity.Rig:
+    return fidelity.Rig(CONFIG, seed=0)
+
+
+def _assert_passes(rig: fidelity.Rig, check: fidelity.Check) -> None:
+    result = fidelity.measure(check, rig)
+    assert result.passed, (
+        f"{check.name}: simulated {fidelity.format_value(result.values)}, "
+        f"allowed {check.low:g}..{check.high:g} ({check.source})"
+    )
+
+
+# --- Fidelity ---------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("check", _rows("straight"), ids=lambda c: c.name)
+def test_straight_speed_within_5_percent(rig, check):
+    _assert_passes(rig, check)
+
+
+@pytest.mark.parametrize("check", _rows("spin"), ids=lambda c: c.name)
+def test_spin_rate_within_10_percent(rig, check):
+    _assert_passes(rig, check)
+
+
+@pytest.mark.parametrize("check", _rows("ir_clean", "ir_noisy"), ids=lambda c: c.name)
+def test_ir_curve_against_khepera_simulator(rig, check):
+    _assert_passes(rig, check)
+
+
+LIGHT_MANOEUVRES = {m for m in fidelity.MANOEUVRES if m.startswith("light")} - {"light_simulator"}
+
+
+@pytest.mark.parametrize("check", _rows(*LIGHT_MANOEUVRES), ids=lambda c: c.name)
+def test_light_proxy_monotone_bright_dark_and_occluded(rig, check):
+    _assert_passes(rig, check)
+
+
+@pytest.mark.parametrize("check", _rows("light_simulator"), ids=lambda c: c.name)
+def test_light_khepera_simulator_formula(rig, check):
+    _assert_passes(rig, check)
+
+
+def test_fidelity_table_covers_every_target():
+    manoeuvres = {c.manoeuvre for c in fidelity.table()}
+    assert manoeuvres == set(fidelity.MANOEUVRES)
+    assert len(_rows("straight")) == len(_rows("spin")) == 2 * len(fidelity.COMMANDS)
+
+
+# --- Stability --------------------------------------------------------------------------
+
+
+def _arena_inside(physics: KheperaPhysics) -> float:
+    """Half the arena's inner side (m), from the outer walls in the MJCF."""
+    model = physics.model
+    east, north = model.geom("wall_east"), model.geom("wall_north")
+    return float(min(east.pos[0] - east.size[0], north.pos[1] - north.size[1]))
+
+
+def test_ten_minutes_of_random_driving_are_stable():
+    env = make_environment(CONFIG, seed=1)
+    env.reset()
+    physics = env.physics
+    model, data = physics.model.ptr, physics.data.ptr
+    lay = physics.layout
+    substeps = round(CONFIG.control_timestep / model.opt.timestep)
+    hold = round(COMMAND_HOLD / CONFIG.control_timestep)
+    inside = _arena_inside(physics) + WALL_SLACK
+    centre_limit = inside - float(model.geom_size[lay.chassis_geom, 0])
+    robot_bodies = np.unique(model.geom_bodyid[lay.robot_geoms])
+    low, high = model.actuator_ctrlrange[:2].T
+    rng = np.random.RandomState(1)
+    heights, centre, reach, touched = [], 0.0, 0.0, 0
+    for _ in range(round(STABLE_MINUTES * 60.0 / COMMAND_HOLD)):
+        data.ctrl[:2] = rng.uniform(low, high)
+        for _ in range(hold):
+            mj.mj_step(model, data, nstep=substeps)
+            heights.append(physics.height())
+            centre = max(centre, float(np.abs(physics.pose()[:2]).max()))
+            reach = max(reach, float(np.abs(data.xpos[robot_bodies, :2]).max()))
+            touched += len(physics.touching())
+    assert np.all(np.isfinite(data.qpos)) and np.all(np.isfinite(data.qvel))
+    warnings = [int(data.warning[i].number) for i in range(len(data.warning))]
+    assert not any(warnings), f"MuJoCo warnings: {warnings}"
+    heights = np.array(heights)
+    assert np.all(np.abs(heights - lay.wheel_radius) < HEIGHT_TOLERANCE), (
+        f"height {heights.min():.5f}..{heights.max():.5f} m, wheel radius {lay.wheel_radius}"
+    )
+    assert centre < centre_limit, f"robot centre reached {centre:.4f} m of {centre_limit:.4f}"
+    assert reach < inside, f"a robot body reached {reach:.4f} m, walls at {inside:.4f} m"
+    assert touched > 0, "the run never met a wall: it did not test collisions"
+
+
+# --- Food and energy --------------------------------------------------------------------
+
+
+def _env(seed: int = 0):
+    env = make_environment(CONFIG, seed)
+    env.reset()
+    return env
+
+
+def _park(physics: KheperaPhysics, lamp: int, facing: bool, gap: float = LAMP_GAP) -> None:
+    """Put the robot east of a lamp, its rim `gap` away, facing the lamp or with its back to it."""
+    lay = physics.layout
+    radius = physics.model.geom_size[lay.chassis_geom, 0]
+    lamp_radius = physics.model.geom_size[lay.lamp_geoms[lamp], 0]
+    x, y = physics.lamp_positions()[lamp, :2]
+    physics.place_robot(x + radius + lamp_radius + gap, y, np.pi if facing else 0.0)
+
+
+def _rear_level(env, lamp: int) -> float:
+    """The rear light level the food rule uses (clean counts, brightest rear sensor)."""
+    physics, task = env.physics, env.task
+    light = Light(physics, CONFIG.light_model)
+    rear = physics.rear_sensors()
+    contributions = light.contributions(task.food.lit)[lamp, rear]
+    return float(light.level(light.counts(contributions)).max())
+
+
+def _bump(env, lamp: int) -> None:
+    """Drive gently into a lamp until the task registers the bump, then stop."""
+    _park(env.physics, lamp, facing=True)
+    for _ in range(STEPS_PER_SECOND):
+        if env.step([2.0, 2.0]).observation["bump"][0]:
+            break
+    assert env.task.food.window[lamp] > 0, "driving into the lamp opened no release window"
+
+
+def _idle_drain() -> float:
+    return CONFIG.drain_idle * CONFIG.control_timestep
+
+
+def test_no_energy_with_back_to_lamp_without_a_bump():
+    env = _env()
+    _park(env.physics, 0, facing=False)
+    assert _rear_level(env, 0) > CONFIG.eating_threshold, "parked too far to eat: no test"
+    env.task.energy = 0.9
+    for _ in range(STEPS_PER_SECOND):
+        before = env.task.energy
+        obs = env.step([0.0, 0.0]).observation
+        assert obs["eating"][0] == 0.0
+        assert before - obs["energy"][0] == pytest.approx(_idle_drain(), abs=FLOAT_TOLERANCE)
+    assert env.task.counters.bumps == 0
+
+
+def test_no_energy_facing_the_lamp_after_a_bump():
+    env = _env()
+    _bump(env, 0)
+    env.task.energy = 0.5
+    assert _rear_level(env, 0) < CONFIG.eating_threshold
+    while env.task.food.window[0] > 0:
+        before = env.task.energy
+        obs = env.step([0.0, 0.0]).observation
+        assert obs["eating"][0] == 0.0
+        assert obs["energy"][0] < before
+
+
+def test_eats_with_back_to_lamp_during_the_window_only():
+    env = _env()
+    _bump(env, 0)
+    _park(env.physics, 0, facing=False)
+    env.task.energy = 0.5
+    dt, lamp_before, eaten_total = CONFIG.control_timestep, env.task.food.energy[0], 0.0
+    while env.task.food.window[0] > 0:
+        before = env.task.energy
+        obs = env.step([0.0, 0.0]).observation
+        level = _rear_level(env, 0)
+        assert level > CONFIG.eating_threshold
+        expected = CONFIG.eating_rate * level * dt
+        assert obs["eating"][0] * dt == pytest.approx(expected, rel=1e-9)
+        assert obs["energy"][0] - before == pytest.approx(
+            expected - _idle_drain(), abs=FLOAT_TOLERANCE
+        )
+        eaten_total += expected
+    assert eaten_total > 0.0
+    assert lamp_before - env.task.food.energy[0] == pytest.approx(eaten_total, rel=1e-9)
+    for _ in range(STEPS_PER_SECOND):  # window closed: nothing more to eat
+        assert env.step([0.0, 0.0]).observation["eating"][0] == 0.0
+
+
+def test_empty_lamp_goes_dark_and_relights_after_refill_time():
+    env = _env()
+    physics, task = env.physics, env.task
+    front = fidelity.LIGHT_SENSOR
+    target = physics.lamp_positions()[0]
+    lit_reading = fidelity.LIGHT_DARK - fidelity.OCCLUSION_LIT_MARGIN
+    dark_reading = fidelity.LIGHT_DARK - fidelity.LIGHT_TOLERANCE
+
+    fidelity.place_sensor(physics, front, target, REFILL_DISTANCE, fidelity.LIGHT_BEARING)
+    obs = env.step([0.0, 0.0]).observation
+    assert obs["lamps_lit"][0] == 1.0 and obs["light"][front] < lit_reading
+    task.food.energy[0] = 0.0
+    obs = env.step([0.0, 0.0]).observation
+    assert obs["lamps_lit"][0] == 0.0 and obs["light"][front] >= dark_reading
+    for _ in range(round(CONFIG.refill_time / CONFIG.control_timestep) - 1):
+        task.energy = 1.0
+        obs = env.step([0.0, 0.0]).observation
+    assert obs["lamps_lit"][0] == 0.0 and obs["light"][front] >= dark_reading
+    obs = env.step([0.0, 0.0]).observation
+    assert obs["lamps_lit"][0] == 1.0 and obs["light"][front] < lit_reading
+    assert task.food.energy[0] == CONFIG.lamp_capacity
+
+
+def test_full_speed_drains_more_than_idle_by_the_configured_amount():
+    env = _env()
+    env.physics.place_robot(*fidelity.OPEN_FLOOR, 0.0)
+    env.task.energy = 0.5
+    dt = CONFIG.control_timestep
+
+    def drain(action) -> float:
+        before = env.task.energy
+        return before - env.step(action).observation["energy"][0]
+
+    idle = drain([0.0, 0.0])
+    assert idle == pytest.approx(_idle_drain(), abs=FLOAT_TOLERANCE)
+    for action, usage in (([10.0, 10.0], 1.0), ([-10.0, 10.0], 1.0), ([5.0, 5.0], 0.5)):
+        extra = drain(action) - idle
+        assert extra == pytest.approx(CONFIG.drain_speed * usage * dt, abs=FLOAT_TOLERANCE)
+
+
+# --- Determinism ------------------------------------------------------------------------
+
+
+def _trajectory(seed: int, steps: int = 300) -> tuple[list[np.ndarray], list[dict]]:
+    env = _env(seed)
+    actions = np.random.RandomState(0).uniform(-10.0, 10.0, size=(steps, 2))
+    qpos, observations = [env.physics.data.qpos.copy()], []
+    for action in actions:
+        observations.append(env.step(action).observation)
+        qpos.append(env.physics.data.qpos.copy())
+    return qpos, observations
+
+
+def test_same_seed_same_trajectory_bit_for_bit():
+    (qpos_a, obs_a), (qpos_b, obs_b) = _trajectory(7), _trajectory(7)
+    assert all(np.array_equal(a, b) for a, b in zip(qpos_a, qpos_b, strict=True))
+    for a, b in zip(obs_a, obs_b, strict=True):
+        assert a.keys() == b.keys()
+        assert all(np.array_equal(a[k], b[k]) for k in a)
+    qpos_c, obs_c = _trajectory(8)
+    assert not np.array_equal(qpos_a[0], qpos_c[0])
+    assert not all(np.array_equal(a["ir"], c["ir"]) for a, c in zip(obs_a, obs_c, strict=True))
+
+
+# --- Bad input --------------------------------------------------------------------------
+
+
+def _one_line_naming(err: pytest.ExceptionInfo, path: Path, part: str) -> None:
+    message = str(err.value)
+    assert "\n" not in message and str(path) in message and part in message, message
+
+
+def test_missing_mjcf_file_is_a_model_error(tmp_path):
+    path = tmp_path / "nowhere.xml"
+    with pytest.raises(ModelError) as err:
+        load_physics(path)
+    _one_line_naming(err, path, "not found")
+
+
+def test_malformed_mjcf_is_a_model_error(tmp_path):
+    path = tmp_path / "broken.xml"
+    path.write_text("<mujoco><worldbody><body name='a'>\n<geom type='sphere'\n")
+    with pytest.raises(ModelError) as err:
+        load_physics(path)
+    _one_line_naming(err, path, "malformed")
+
+
+@pytest.mark.parametrize(
+    ("removed", "part"),
+    [
+        (('<site name="ir3_left"', '<rangefinder name="ir3_left"'), "site 'ir3_left'"),
+        (('<site name="ir3_left"',), "'ir3_left'"),  # its sensor now names nothing: compile error
+        (('<rangefinder name="ir5"',), "rangefinder sensor 'ir5'"),
+        (('<velocity name="left"',), "wheel actuator 'left'"),
+        (('<numeric name="ir_noise"',), "numeric> 'ir_noise'"),
+    ],
+    ids=["site", "site only", "sensor", "actuator", "numeric"],
+)
+def test_model_lacking_a_part_is_a_model_error(tmp_path, removed, part):
+    for asset in ARENA_XML.parent.glob("*.xml"):
+        shutil.copy(asset, tmp_path)
+    robot = tmp_path / "khepera.xml"
+    lines = robot.read_text().splitlines(keepends=True)
+    kept = [line for line in lines if not any(line.strip().startswith(r) for r in removed)]
+    assert len(lines) - len(kept) == len(removed), "the edit removed nothing: no test"
+    robot.write_text("".join(kept))
+    path = tmp_path / ARENA_XML.name
+    with pytest.raises(ModelError) as err:
+        load_physics(path)
+    _one_line_naming(err, path, part)
+
+
+def test_out_of_range_action_is_clipped_to_ctrlrange():
+    env = _env()
+    env.step([50.0, -50.0])
+    low, high = env.physics.model.actuator_ctrlrange[:2].T
+    np.testing.assert_array_equal(env.physics.data.ctrl[:2], [high[0], low[1]])
+
+
+def test_nan_action_raises_instead_of_propagating():
+    env = _env()
+    with pytest.raises(ValueError, match="finite"):
+        env.step([np.nan, 0.0])
+    assert np.all(np.isfinite(env.physics.data.ctrl))
+    assert np.all(np.isfinite(env.physics.data.qpos))
