@@ -1,39 +1,98 @@
-"""The `emorl` command: run, sweep, report and view, with options built from the configs."""
+"""The `emorl` command: run, sweep, report and view, with options built from the configs.
+
+Options are the fields of the config dataclasses (`--mind.controller.reward`,
+`--seeds`); `--help` shows them with their docstrings (rendered by tyro).
+Bad input stops with one line naming the option and what is allowed.
+"""
 
 from __future__ import annotations
 
 import sys
+from pathlib import Path
 
 import tyro
 
 from emorl.experiments.config import RunConfig, parse_cli, replace
 
+USAGE = """usage: emorl COMMAND [options]
 
-def run_command(config: RunConfig) -> None:
-    """Run the foraging task under the mind, headless, and write a run folder."""
+commands:
+  run      one headless run of the task under the mind; writes a run folder
+  sweep    conditions x seeds in parallel (local processes, serial or Ray), then a report
+  report   the claims report (Markdown, HTML, figures) of a sweep folder
+  view     browse a run or sweep folder in a web viewer (viser)
+
+`emorl COMMAND --help` lists the options of a command."""
+
+
+def run_command(args: list[str]) -> None:
     from emorl.experiments.run import run
 
-    folder = run(config)
+    if "-h" in args or "--help" in args:
+        tyro.cli(RunConfig, args=["--help"], prog="emorl run")
+    config = replace(RunConfig(), parse_cli(args, RunConfig, "run"))
+    view = None
+    if config.view:
+        from emorl.viewer import launch_background
+
+        view = launch_background
+    folder = run(config, on_start=view)
     print(f"run folder: {folder}")
+
+
+def sweep_command(args: list[str]) -> None:
+    from emorl.experiments.sweep import SweepConfig, sweep
+
+    if "-h" in args or "--help" in args:
+        tyro.cli(SweepConfig, args=["--help"], prog="emorl sweep")
+    spec = replace(SweepConfig(), parse_cli(args, SweepConfig, "sweep"))
+    root = sweep(spec)
+    print(f"sweep folder: {root}")
+    if spec.report:
+        print(f"report: {root / 'report.md'}")
+
+
+def report_command(args: list[str]) -> None:
+    from emorl.experiments.report import report
+
+    if not args or args[0] in ("-h", "--help"):
+        print("usage: emorl report SWEEP_FOLDER [--out FOLDER]")
+        return
+    out = None
+    if "--out" in args:
+        out = Path(args[args.index("--out") + 1])
+    root = Path(args[0])
+    if not (root / "sweep.json").is_file():
+        raise ValueError(f"{root}: not a sweep folder (no sweep.json); run emorl sweep first")
+    print(f"report: {report(root, out)}")
+
+
+def view_command(args: list[str]) -> None:
+    from emorl.viewer.cli import main as view_main
+
+    view_main(args)
+
+
+COMMANDS = {
+    "run": run_command,
+    "sweep": sweep_command,
+    "report": report_command,
+    "view": view_command,
+}
 
 
 def main(argv: list[str] | None = None) -> None:
     argv = sys.argv[1:] if argv is None else argv
-    commands = {"run": run_command}
-    if not argv or argv[0] not in commands:
-        if argv and argv[0] in ("-h", "--help"):
-            print("usage: emorl {run} [options]   (emorl run --help lists every option)")
-            return
-        got = argv[0] if argv else "nothing"
-        sys.exit(f"emorl: unknown command {got!r}; choose one of: {', '.join(commands)}")
+    if not argv or argv[0] in ("-h", "--help"):
+        print(USAGE)
+        return
     command, rest = argv[0], argv[1:]
+    if command not in COMMANDS:
+        sys.exit(f"emorl: unknown command {command!r}; choose one of: {', '.join(COMMANDS)}")
     try:
-        if command == "run":
-            if "-h" in rest or "--help" in rest:
-                tyro.cli(RunConfig, args=["--help"], prog="emorl run")
-            run_command(replace(RunConfig(), parse_cli(rest, RunConfig)))
+        COMMANDS[command](rest)
     except (ValueError, OSError) as err:  # bad input: one line, nothing written is lost
-        message = str(err).strip().splitlines()[0] if str(err).strip() else type(err).__name__
+        message = " ".join(str(err).split()) or type(err).__name__
         sys.exit(f"emorl {command}: {message}")
 
 

@@ -29,6 +29,7 @@ RANGES = BodyRanges(
     ir_max=1023.0, light_dark=500.0, light_bright=50.0, max_eating_rate=0.08, full_speed=10.0
 )
 METRES_PER_S_PER_UNIT = 0.008  # Khepera: one wheel command unit is 8 mm/s.
+CRUISE_SPEED = 5.0  # Half of full speed.
 HAPPINESS, SADNESS, FEAR, ANGER = (
     EMOTIONS.index(e) for e in ("happiness", "sadness", "fear", "anger")
 )
@@ -43,7 +44,7 @@ def _obs(
     *,
     x: float,
     energy: float = 0.8,
-    speed: float = 5.0,
+    speed: float = CRUISE_SPEED,
     force: float = 0.0,
     eating: float = 0.0,
     odour: float = 0.0,
@@ -67,11 +68,18 @@ def _mind(dt: float = DT, cfg: EmotionConfig | None = None) -> tuple[Sensations,
     return Sensations(SensationConfig(), RANGES, dt), EmotionModel(cfg or EmotionConfig(), dt)
 
 
-def _run(sensations, model, seconds, x=0.0, dt=DT, **settings):
+def _run(
+    sensations: Sensations,
+    model: EmotionModel,
+    seconds: float,
+    x: float = 0.0,
+    dt: float = DT,
+    **settings: float,
+) -> tuple[list[EmotionState], float]:
     """Drive the fake robot for some seconds; return the emotion states and the final x."""
     states = []
     for _ in range(round(seconds / dt)):
-        x += settings.get("speed", 5.0) * METRES_PER_S_PER_UNIT * dt
+        x += settings.get("speed", CRUISE_SPEED) * METRES_PER_S_PER_UNIT * dt
         states.append(model.step(sensations.update(_obs(x=x, **settings))))
     return states, x
 
@@ -81,7 +89,7 @@ def _settled_intensity(emotion: int, seconds: float = 20.0, **settings) -> float
     return float(states[-1].intensities[emotion])
 
 
-def _feed(model: EmotionModel, sensations: np.ndarray, steps: int) -> list:
+def _feed(model: EmotionModel, sensations: np.ndarray, steps: int) -> list[EmotionState]:
     return [model.step(sensations) for _ in range(steps)]
 
 
@@ -104,7 +112,7 @@ def _runs(states: list[EmotionState]) -> list[tuple[int, int]]:
 
 
 def test_nothing_wrong_makes_happy():
-    states, _ = _run(*_mind(), 10.0, energy=0.8, speed=5.0)
+    states, _ = _run(*_mind(), 10.0, energy=0.8, speed=CRUISE_SPEED)
     last = states[-round(5.0 / DT) :]
     assert all(s.dominant == HAPPINESS for s in last)
     assert all(s.reward == s.intensities[HAPPINESS] > 0.5 for s in last)

@@ -9,6 +9,7 @@ import time
 
 import pytest
 
+from emorl.cli import main
 from emorl.experiments import records
 from emorl.experiments.config import RunConfig, parse_cli, replace
 from emorl.experiments.run import run
@@ -137,16 +138,22 @@ def test_a_killed_run_leaves_a_readable_rollout_and_says_it_did_not_finish(tmp_p
 )
 def test_bad_options_get_one_line_errors(tmp_path, args, message):
     out = tmp_path / "never"
+    with pytest.raises(SystemExit) as stop:
+        main(["run", "--out", str(out), *args])
+    text = str(stop.value.code)
+    assert len(text.splitlines()) == 1 and message in text, text
+    assert not out.exists()
+
+
+def test_the_command_line_prints_the_error_on_one_line_of_stderr(tmp_path):
     result = subprocess.run(
-        [sys.executable, "-m", "emorl.cli", "run", "--out", str(out), *args],
-        capture_output=True,
-        text=True,
-        timeout=60,
+        [sys.executable, "-m", "emorl.cli", "run", "--mind.controller.reward", "x"],
+        capture_output=True, text=True, timeout=60,
+    )  # fmt: skip
+    assert result.returncode == 1
+    assert result.stderr.strip() == (
+        "emorl run: --mind.controller.reward 'x': choose one of emotion, sensation"
     )
-    assert result.returncode != 0
-    lines = result.stderr.strip().splitlines()
-    assert len(lines) == 1, result.stderr
-    assert message in lines[0]
 
 
 def test_every_config_field_is_an_option():

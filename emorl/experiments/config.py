@@ -43,6 +43,8 @@ class RunConfig:
     """Draw the PNG figures at the end of the run."""
     progress: bool = True
     """Show a progress bar on the terminal."""
+    view: bool = False
+    """Open the web viewer on this run as it writes (in its own process)."""
     curve_window: float = 300.0
     """Seconds per point of the learning curve in the summary and figures."""
     task: TaskConfig = TaskConfig()
@@ -156,7 +158,7 @@ def from_dict(data: dict[str, Any], cls: type = RunConfig) -> Any:
     return replace(cls(), flat)
 
 
-def parse_cli(args: list[str], cls: type = RunConfig) -> dict[str, Any]:
+def parse_cli(args: list[str], cls: type = RunConfig, command: str = "run") -> dict[str, Any]:
     """Command-line options -> {dotted field: typed value}, refusing bad input in one line.
 
     The option names are the dataclass fields (`--mind.controller.reward emotion`,
@@ -181,7 +183,9 @@ def parse_cli(args: list[str], cls: type = RunConfig) -> dict[str, Any]:
         if path not in paths:
             close = [p for p in paths if p.rsplit(".", 1)[-1] == leaf]
             hint = f"; did you mean --{close[0]}" if close else ""
-            raise ValueError(f"unknown option --{name}{hint} (emorl run --help lists them all)")
+            raise ValueError(
+                f"unknown option --{name}{hint} (emorl {command} --help lists them all)"
+            )
         kind = paths[path]
         if kind is bool and not has_value:
             changes[path] = True

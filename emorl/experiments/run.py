@@ -34,6 +34,8 @@ from emorl.world.khepera import ARENA_XML, model_hash
 from emorl.world.task import Foraging, make_environment
 
 NEUTRAL_NAME = "neutral"
+TIMING_FILE = "timing.json"
+"""Wall-clock figures, kept out of summary.json so that summaries are reproducible."""
 MODEL_FILE = "model.xml"
 """The run's own MJCF, flattened: the viewer rebuilds the scene from it."""
 PROGRESS_EVERY = 250
@@ -132,8 +134,11 @@ class Recorder:
         return row
 
 
-def run(config: RunConfig) -> Path:
-    """Run one experiment to completion; returns the run folder."""
+def run(config: RunConfig, on_start=None) -> Path:
+    """Run one experiment to completion; returns the run folder.
+
+    `on_start(folder)` is called once the folder exists (the live viewer uses it).
+    """
     folder = Path(config.out) if config.out else default_folder(config.seed)
     env = make_environment(config.task, seed=config.seed)  # a bad model stops us here
     records.create_run_folder(folder, overwrite=config.overwrite)
@@ -142,14 +147,19 @@ def run(config: RunConfig) -> Path:
     try:
         records.write_json(folder / records.METADATA_FILE, metadata(config, env.physics))
         (folder / MODEL_FILE).write_text(flat_mjcf(config))
+        if on_start is not None:
+            on_start(folder)
         tally, wall = simulate(env, config, writer if config.record else None)
     except BaseException as err:
         writer.close(finished=False, error=f"{type(err).__name__}: {err}")
         raise
     writer.close(finished=True)
-    result = summarize(tally, env.task, config)
-    result["wall_seconds"] = round(wall, 3)
-    records.write_json(folder / records.SUMMARY_FILE, result)
+    records.write_json(folder / records.SUMMARY_FILE, summarize(tally, env.task, config))
+    steps = tally.steps
+    records.write_json(
+        folder / TIMING_FILE,
+        {"wall_seconds": wall, "steps": steps, "steps_per_second": steps / max(wall, 1e-9)},
+    )
     if config.figures:
         draw(folder / records.FIGURES_DIR, tally, config)
     return folder

@@ -38,7 +38,9 @@ class Tally:
         self.choice_steps = np.zeros(len(choices), dtype=np.int64)
         self.switches = 0
         self.decisions = 0
+        self.mood_changes = 0
         self._last_choice = -1
+        self._last_mood = None
         self._window = np.zeros(3)  # energy sum, reward sum, steps
         self._window_start = Counters()
         self.curve: list[dict[str, float]] = []
@@ -55,6 +57,9 @@ class Tally:
         if m.choice != self._last_choice and self._last_choice >= 0:
             self.switches += 1
         self._last_choice = m.choice
+        if self._last_mood is not None and m.dominant != self._last_mood:
+            self.mood_changes += 1
+        self._last_mood = m.dominant
         self._window += (energy, m.reward, 1.0)
         if self.steps % self.sample_steps == 0:
             trace = self.trace
@@ -102,6 +107,8 @@ def summarize(tally: Tally, task: Foraging, config) -> dict[str, Any]:
         "eaten_per_hour": counters.eaten / hours,
         "switches_per_hour": tally.switches / hours,
         "decisions_per_hour": tally.decisions / hours,
+        "emotion_changes_per_hour": tally.mood_changes / hours,
+        "mean_emotion_episode": seconds / (tally.mood_changes + 1),
         "mean_energy": tally.energy_sum / max(1, tally.steps),
         "mean_reward": tally.reward_sum / max(1, tally.steps),
         "time_per_emotion": {

@@ -7,7 +7,9 @@ frame or the run; one lock keeps the three from interleaving their scene updates
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
+import io
 import itertools
 import os
 import threading
@@ -54,6 +56,12 @@ WINDOW_RANGE = (5.0, 600.0, 5.0)
 """Plot-window slider: min, max, step (simulated seconds)."""
 
 
+def _quiet_server(host: str, port: int) -> viser.ViserServer:
+    """A viser server that does not print its own banner: `emorl view` prints the URL."""
+    with contextlib.redirect_stdout(io.StringIO()):
+        return viser.ViserServer(host=host, port=port, verbose=False)
+
+
 def _speed_label(speed: float) -> str:
     return f"{speed:g}x"
 
@@ -91,7 +99,7 @@ class ViewerApp:
         self._stop = threading.Event()
         self._plots_dirty = True
         self._generation = 0
-        self.server = viser.ViserServer(host=host, port=port, verbose=False)
+        self.server = _quiet_server(host, port)
         self.server.scene.set_up_direction("+z")
         self.server.gui.configure_theme(control_width="large", show_share_button=False)
         self.scene = ReplayScene(self.server, replay, self.style.scene)
@@ -114,10 +122,22 @@ class ViewerApp:
             self._show(frame, user=True)
 
     def play(self, playing: bool = True) -> None:
+        """Start or stop playback; playing a finished run from its end starts it over."""
         with self._lock:
+            if playing and self.frame >= self.replay.n - 1 and not self.replay.running:
+                self._show(0, user=True)
             self.playing = playing
             self._play_button.label = "Pause" if playing else "Play"
             self._play_button.icon = viser.Icon.PLAYER_PAUSE if playing else viser.Icon.PLAYER_PLAY
+
+    def set_speed(self, speed: float) -> None:
+        """Playback speed, one of the offered multiples of real time."""
+        label = _speed_label(speed)
+        if label not in self._speed.options:
+            raise ValueError(f"speed {speed!r}: choose one of {', '.join(self._speed.options)}")
+        with self._lock:
+            self.speed = float(speed)
+            self._speed.value = label
 
     def jump(self, kind: str, forward: bool = True) -> int | None:
         """Go to the next (or previous) event of a kind in EVENT_KINDS; None if there is none."""
@@ -233,6 +253,8 @@ class ViewerApp:
             self.plots = PlotPanel(self.server, self.replay, style.plots)
         panel.dock_right()
         panel.set_width(style.plots.panel_width)
+        gui.main_panel.dock_left()
+        gui.main_panel.set_width(style.plots.controls_width)
         self._sync_run_widgets()
 
     def _build_sweep_picker(self) -> None:
@@ -409,7 +431,12 @@ class ViewerApp:
                 return
 
 
-def serve(path: Path, host: str = DEFAULT_HOST, port: int = DEFAULT_PORT) -> ViewerApp:
+def serve(
+    path: Path,
+    host: str = DEFAULT_HOST,
+    port: int = DEFAULT_PORT,
+    style: ViewerStyle | None = None,
+) -> ViewerApp:
     """Check PATH (run or sweep folder) completely, then start serving it.
 
     Every file is read and the MJCF compiled before the server binds a port, so a
@@ -417,7 +444,7 @@ def serve(path: Path, host: str = DEFAULT_HOST, port: int = DEFAULT_PORT) -> Vie
     """
     target = open_target(Path(path))
     trial, replay = first_replay(target)
-    return ViewerApp(target, trial, replay, host=host, port=port)
+    return ViewerApp(target, trial, replay, host=host, port=port, style=style)
 
 
 def export_frames(replay: Replay, fps: float, max_frames: int) -> np.ndarray:
@@ -449,7 +476,7 @@ def export_html(
         raise RunFolderError(f"{out.parent} does not exist; create it or pick another --export")
     target = open_target(Path(path))
     _, replay = first_replay(target)
-    server = viser.ViserServer(host=DEFAULT_HOST, port=0, verbose=False)
+    server = _quiet_server(DEFAULT_HOST, 0)
     try:
         server.scene.set_up_direction("+z")
         scene = ReplayScene(server, replay, style.scene)
@@ -465,7 +492,8 @@ def export_html(
             scene.show(int(after))
         html = serializer.as_html()
     finally:
-        server.stop()
+        with contextlib.redirect_stdout(io.StringIO()):
+            server.stop()
     temp = out.with_name(f".{out.name}.{os.getpid()}.tmp")
     try:
         temp.write_text(html, encoding="utf-8")

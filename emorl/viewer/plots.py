@@ -211,7 +211,7 @@ class PlotPanel:
                 scales=chart_scales(chart),
                 legend=uplot.Legend(show=True, live=False),
                 height=self.style.height,
-                aspect=2.0,
+                padding=self.style.padding,
             )
         self.handles["q"].visible = has_q(replay)
 

@@ -237,7 +237,7 @@ class ReplayScene:
             self._track(
                 scene.add_mesh_trimesh(f"{self.body_paths[body]}/geoms", merge_geoms(model, geoms))
             )
-        self._spinner_frames = frames
+        self._body_frames = frames
         return frames[self.robot_body]
 
     def _spinners(self) -> list[_Spinner]:
@@ -253,13 +253,13 @@ class ReplayScene:
             if model.actuator_trntype[actuator] != mujoco.mjtTrn.mjTRN_JOINT or joint < 0:
                 continue
             body = int(model.jnt_bodyid[joint])
-            if body not in self._spinner_frames or body == self.robot_body:
+            if body not in self._body_frames or body == self.robot_body:
                 continue
             rate = replay.wheel[:, actuator] / model.actuator_gear[actuator, 0]
             angles = np.concatenate([[0.0], np.cumsum(rate[:-1] * replay.dt)])
             out.append(
                 _Spinner(
-                    self._spinner_frames[body],
+                    self._body_frames[body],
                     model.body_pos[body].copy(),
                     model.body_quat[body].copy(),
                     model.jnt_pos[joint].copy(),

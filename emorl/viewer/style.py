@@ -46,10 +46,10 @@ def css(rgb: Rgb, alpha: float = 1.0) -> str:
 class SceneStyle:
     """How the 3D replay draws the recorded state on top of the MJCF geometry."""
 
-    ir_stops: tuple[Rgb, ...] = ((90, 110, 130), (250, 210, 40), (235, 40, 30))
+    ir_stops: tuple[Rgb, ...] = ((150, 180, 210), (250, 210, 40), (235, 40, 30))
     """IR ray colour from count 0 (nothing in range) through half range to the table's
     maximum (touching), evenly spaced."""
-    ir_thickness: float = 0.0012
+    ir_thickness: float = 0.002
     """Ray thickness (m): thin next to the 55 mm robot, still visible from above."""
     lamp_dark_rgb: Rgb = (75, 65, 55)
     """An emptied lamp: dull brown, so lit lamps (model colour) stand out."""
@@ -73,9 +73,9 @@ class SceneStyle:
     """Trail z (m), just above the floor."""
     label_height: float = 0.05
     """Height (m) of the state label above the robot's origin."""
-    camera_elevation_deg: float = 55.0
+    camera_elevation_deg: float = 65.0
     """Initial camera: looking down on the arena from the south at this elevation."""
-    camera_distance: float = 1.7
+    camera_distance: float = 3.1
     """Initial camera distance in arena half-widths."""
     camera_fov_deg: float = 45.0
 
@@ -92,6 +92,8 @@ class PlotStyle:
     """Points per series sent per refresh at most: plots are subsampled beyond this."""
     height: int = 170
     """Plot height in pixels."""
+    padding: tuple[int, int, int, int] = (12, 24, 0, 0)
+    """Top, right, bottom, left padding (px): room for the top tick label."""
     line_width: float = 1.5
     cursor_rgb: Rgb = (20, 20, 20)
     threshold_rgb: Rgb = (120, 120, 120)
@@ -99,6 +101,8 @@ class PlotStyle:
     """Dash pattern of thresholds and sensations (feelings are solid)."""
     panel_width: int = 460
     """Width of the plot panel docked on the right (px)."""
+    controls_width: int = 360
+    """Width of the timeline panel docked on the left (px)."""
 
 
 @dataclasses.dataclass(frozen=True)

@@ -1,0 +1,295 @@
+"""`emorl report`: does the sweep reproduce the paper's claims? Tables, tests, figures.
+
+Each claim of SPEC section 6 is one row: the conditions compared, their means
+with 95 % intervals over seeds, the test, its p-value and a verdict
+(reproduced / not reproduced / inconclusive) by the rules of `stats.verdict`.
+Metrics are taken over the second half of each run, once learning has had
+time to settle. The margins for "no difference" and "at least as good" claims
+are fixed here, before any data is seen, and printed with the results.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import html
+from pathlib import Path
+from typing import Any
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+from emorl.experiments import stats  # noqa: E402
+from emorl.experiments.summary import MOODS  # noqa: E402
+from emorl.experiments.sweep import load_results  # noqa: E402
+
+REPORT_MD = "report.md"
+REPORT_HTML = "report.html"
+FIGURES = "figures"
+
+METRICS = {
+    "deaths_per_hour": "deaths / h",
+    "mean_energy": "mean energy",
+    "collisions_per_hour": "collisions / h",
+    "decisions_per_hour": "decisions / h",
+    "eaten_per_hour": "energy eaten / h",
+    "emotion_changes_per_hour": "emotion changes / h",
+}
+
+
+@dataclasses.dataclass(frozen=True)
+class ReportConfig:
+    """How the claims are judged (fixed before looking at the data)."""
+
+    deaths_margin: float = 1.0
+    """Deaths per hour within which two conditions count as equivalent (TOST) or one as
+    no worse (non-inferiority): one death an hour is the smallest difference a user of
+    the robot would care about."""
+    energy_margin: float = 0.05
+    """Mean energy within which two conditions count as equivalent."""
+    alpha: float = stats.ALPHA
+    """Significance level of every test."""
+    settled_fraction: float = 0.5
+    """Metrics are averaged over this last fraction of each run's learning curve."""
+
+
+@dataclasses.dataclass(frozen=True)
+class Claim:
+    number: int
+    text: str
+    a: str
+    b: str
+    metric: str
+    rule: stats.Claim
+    margin: str = ""
+    """Name of the ReportConfig margin this claim needs, if any."""
+
+
+CLAIMS = (
+    Claim(1, "Behaviour-based learning with emotion reward beats random selection",
+          "emotion", "random", "deaths_per_hour", "less"),
+    Claim(2, "With every-step re-evaluation, emotion reward does not learn (near random)",
+          "every-step", "random", "deaths_per_hour", "equivalent", "deaths_margin"),
+    Claim(3, "A sensation reward also works with emotion-triggered transitions",
+          "sensation-reward", "random", "deaths_per_hour", "less"),
+    Claim(4, "Hormone-distorted and raw perception do not differ",
+          "emotion", "raw-perception", "deaths_per_hour", "equivalent", "deaths_margin"),
+    Claim(5, "Emotion-triggered transitions are at least as good as fixed intervals",
+          "emotion", "interval-trigger", "deaths_per_hour", "not greater", "deaths_margin"),
+    Claim(6, "Emotional states have inertia: hormones make the dominant emotion change less",
+          "emotion", "no-hormones", "emotion_changes_per_hour", "less"),
+)  # fmt: skip
+"""The six claims of SPEC section 6, each as one test between two conditions."""
+
+SUPPORTING = (
+    Claim(1, "... and with more energy", "emotion", "random", "mean_energy", "greater"),
+    Claim(2, "Action-level control with emotion reward vs behaviour-level learning",
+          "actions", "emotion", "deaths_per_hour", "greater"),
+    Claim(5, "... with fewer decisions", "emotion", "interval-trigger",
+          "decisions_per_hour", "less"),
+    Claim(0, "The hand-written arbiter beats random selection (task calibration)",
+          "arbiter", "random", "deaths_per_hour", "less"),
+)  # fmt: skip
+
+
+def settled(summary: dict[str, Any], metric: str, fraction: float) -> float:
+    """A metric over the last `fraction` of the run (whole-run value if no curve)."""
+    curve = summary.get("learning_curve") or []
+    keep = curve[int(len(curve) * (1.0 - fraction)) :] if curve else []
+    if keep and metric in keep[0]:
+        return float(np.mean([w[metric] for w in keep]))
+    return float(summary[metric])
+
+
+def collect(root: Path, cfg: ReportConfig) -> tuple[dict[str, dict[str, np.ndarray]], list]:
+    """Per condition, per metric, the values over seeds; and the failed trials."""
+    results = load_results(root)
+    values: dict[str, dict[str, list[float]]] = {}
+    failed = []
+    for item in results:
+        if "summary" not in item:
+            failed.append(item)
+            continue
+        per = values.setdefault(item["condition"], {m: [] for m in METRICS})
+        for metric in METRICS:
+            per[metric].append(settled(item["summary"], metric, cfg.settled_fraction))
+        per.setdefault("_summaries", []).append(item["summary"])
+    arrays = {
+        c: {m: (np.asarray(v) if m != "_summaries" else v) for m, v in per.items()}
+        for c, per in values.items()
+    }
+    return arrays, failed
+
+
+def _fmt_ci(values: np.ndarray) -> str:
+    if len(values) < 2:
+        return f"{values.mean():.3g} (n={len(values)})" if len(values) else "n/a"
+    ci = stats.mean_ci(values)
+    return f"{ci.mean:.3g} [{ci.low:.3g}, {ci.high:.3g}]"
+
+
+def judge(claim: Claim, data, cfg: ReportConfig) -> dict[str, str]:
+    """One table row: means with intervals, the test, p and the verdict."""
+    row = {"claim": f"{claim.number}. {claim.text}" if claim.number else claim.text,
+           "compared": f"{claim.a} vs {claim.b}", "metric": METRICS[claim.metric]}  # fmt: skip
+    a = data.get(claim.a, {}).get(claim.metric)
+    b = data.get(claim.b, {}).get(claim.metric)
+    if a is None or b is None or len(a) < 2 or len(b) < 2:
+        missing = [c for c, v in ((claim.a, a), (claim.b, b)) if v is None or len(v) < 2]
+        row.update(a="n/a", b="n/a", test="-", p="-", verdict="inconclusive",
+                   why=f"fewer than 2 finished trials of {', '.join(missing)}")  # fmt: skip
+        return row
+    margin = getattr(cfg, claim.margin) if claim.margin else None
+    v = stats.verdict(a, b, claim.rule, margin=margin, alpha=cfg.alpha)
+    evidence = v.evidence[0]
+    test = evidence.test + (f", margin {margin:g}" if margin is not None else "")
+    row.update(
+        a=_fmt_ci(a),
+        b=_fmt_ci(b),
+        test=f"{claim.rule}: {test}",
+        p=f"{evidence.p_value:.3g}",
+        verdict=v.outcome,
+        why=v.reason,
+    )
+    return row
+
+
+COLUMNS = ("claim", "compared", "metric", "a", "b", "test", "p", "verdict")
+HEADERS = ("claim", "conditions (a vs b)", "metric", "a: mean [95 % CI]", "b: mean [95 % CI]",
+           "test", "p", "verdict")  # fmt: skip
+
+
+def _md_table(rows: list[dict[str, str]], columns, headers) -> list[str]:
+    lines = ["| " + " | ".join(headers) + " |", "|" + "---|" * len(headers)]
+    for row in rows:
+        lines.append("| " + " | ".join(str(row[c]).replace("|", "/") for c in columns) + " |")
+    return lines
+
+
+def _html_table(rows: list[dict[str, str]], columns, headers) -> str:
+    head = "".join(f"<th>{html.escape(h)}</th>" for h in headers)
+    body = "".join(
+        "<tr>" + "".join(f"<td>{html.escape(str(r[c]))}</td>" for c in columns) + "</tr>"
+        for r in rows
+    )
+    return f"<table><thead><tr>{head}</tr></thead><tbody>{body}</tbody></table>"
+
+
+def figures(root: Path, data, out: Path) -> list[str]:
+    """Learning curves with 95 % bands and per-condition bars; returns file names."""
+    out.mkdir(parents=True, exist_ok=True)
+    names = []
+    conditions = list(data)
+
+    fig, axes = plt.subplots(1, 2, figsize=(12, 4))
+    for ax, metric in zip(axes, ("deaths_per_hour", "mean_energy"), strict=True):
+        for c in conditions:
+            curves = [s["learning_curve"] for s in data[c]["_summaries"] if s["learning_curve"]]
+            if not curves:
+                continue
+            n = min(len(k) for k in curves)
+            t = np.array([w["time"] for w in curves[0][:n]]) / 60.0
+            y = np.array([[w[metric] for w in k[:n]] for k in curves])
+            mean = y.mean(axis=0)
+            ax.plot(t, mean, label=c, lw=1.2)
+            if len(y) > 1:
+                cis = [stats.mean_ci(col) for col in y.T]
+                ax.fill_between(t, [ci.low for ci in cis], [ci.high for ci in cis], alpha=0.15)
+        ax.set_title(f"{METRICS[metric]} over time (mean, 95 % CI over seeds)")
+        ax.set_xlabel("simulated time (min)")
+    axes[1].legend(fontsize=7, ncol=2)
+    names.append(_save(fig, out / "learning_curves.png"))
+
+    metrics = ("deaths_per_hour", "mean_energy", "collisions_per_hour", "decisions_per_hour")
+    fig, axes = plt.subplots(1, len(metrics), figsize=(16, 4))
+    for ax, metric in zip(axes, metrics, strict=True):
+        means, lows, highs = [], [], []
+        for c in conditions:
+            v = data[c][metric]
+            ci = stats.mean_ci(v) if len(v) > 1 else None
+            means.append(v.mean())
+            lows.append(v.mean() - ci.low if ci else 0.0)
+            highs.append(ci.high - v.mean() if ci else 0.0)
+        ax.bar(range(len(conditions)), means, yerr=[lows, highs], capsize=2, color="tab:blue")
+        ax.set_xticks(range(len(conditions)), conditions, rotation=60, ha="right", fontsize=7)
+        ax.set_title(METRICS[metric], fontsize=9)
+    names.append(_save(fig, out / "conditions.png"))
+
+    fig, ax = plt.subplots(figsize=(10, 4))
+    bottom = np.zeros(len(conditions))
+    for mood in MOODS:
+        share = np.array(
+            [np.mean([s["time_per_emotion"][mood] for s in data[c]["_summaries"]])
+             for c in conditions]
+        )  # fmt: skip
+        ax.bar(range(len(conditions)), share, bottom=bottom, label=mood)
+        bottom += share
+    ax.set_xticks(range(len(conditions)), conditions, rotation=60, ha="right", fontsize=7)
+    ax.set_title("time per dominant emotion")
+    ax.legend(fontsize=7, loc="upper right")
+    names.append(_save(fig, out / "emotions.png"))
+    return names
+
+
+def _save(fig, path: Path) -> str:
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+    return path.name
+
+
+def report(root: Path, out: Path | None = None, cfg: ReportConfig = ReportConfig()) -> Path:
+    """Write report.md, report.html and figures for a sweep folder; returns report.md."""
+    root = Path(root)
+    out = Path(out) if out else root
+    data, failed = collect(root, cfg)
+    rows = [judge(c, data, cfg) for c in CLAIMS]
+    support = [judge(c, data, cfg) for c in SUPPORTING]
+    names = figures(root, data, out / FIGURES) if data else []
+
+    condition_rows = []
+    for c, per in data.items():
+        row = {"condition": c, "n": str(len(per["deaths_per_hour"]))}
+        row.update({m: _fmt_ci(per[m]) for m in METRICS})
+        condition_rows.append(row)
+    ccols = ("condition", "n", *METRICS)
+    cheads = ("condition", "seeds", *METRICS.values())
+
+    md = ["# emorl: does the sweep reproduce the paper's claims?", ""]
+    md += [f"Sweep folder: `{root.name}`. Metrics over the last "
+           f"{cfg.settled_fraction:.0%} of each run, mean and 95 % t-interval over seeds. "
+           f"Tests: Welch t-tests (one-sided in the claimed direction), TOST for "
+           f"'no difference' (margin {cfg.deaths_margin:g} deaths/h), non-inferiority for "
+           f"'at least as good'; alpha = {cfg.alpha:g}. A claim that does not reproduce is "
+           "reported as such.", ""]  # fmt: skip
+    md += ["## Claims", ""] + _md_table(rows, COLUMNS, HEADERS) + [""]
+    md += ["Why each verdict:", ""] + [f"- {r['claim']}: {r['why']}" for r in rows] + [""]
+    md += ["## Supporting comparisons", ""] + _md_table(support, COLUMNS, HEADERS) + [""]
+    md += ["## Conditions", ""] + _md_table(condition_rows, ccols, cheads) + [""]
+    if failed:
+        md += ["## Failed or missing trials", ""]
+        md += [f"- {f['condition']} seed {f['seed']}: {f.get('error')}" for f in failed] + [""]
+    md += ["## Figures", ""] + [f"![{n}]({FIGURES}/{n})" for n in names] + [""]
+    (out / REPORT_MD).write_text("\n".join(md))
+
+    parts = ["<!doctype html><html><head><meta charset='utf-8'><title>emorl report</title>",
+             "<style>body{font-family:sans-serif;margin:2em}table{border-collapse:collapse}"
+             "td,th{border:1px solid #ccc;padding:4px 8px;font-size:13px}</style></head><body>",
+             "<h1>emorl: does the sweep reproduce the paper's claims?</h1>",
+             f"<p>{html.escape(md[2])}</p>",
+             "<h2>Claims</h2>", _html_table(rows, COLUMNS, HEADERS), "<ul>",
+             *[f"<li>{html.escape(r['claim'])}: {html.escape(r['why'])}</li>" for r in rows],
+             "</ul><h2>Supporting comparisons</h2>", _html_table(support, COLUMNS, HEADERS),
+             "<h2>Conditions</h2>", _html_table(condition_rows, ccols, cheads)]  # fmt: skip
+    if failed:
+        parts.append("<h2>Failed or missing trials</h2><ul>")
+        parts += [f"<li>{html.escape(f['condition'])} seed {f['seed']}: "
+                  f"{html.escape(str(f.get('error')))}</li>" for f in failed]  # fmt: skip
+        parts.append("</ul>")
+    parts.append("<h2>Figures</h2>")
+    parts += [f"<p><img src='{FIGURES}/{n}' style='max-width:100%'></p>" for n in names]
+    parts.append("</body></html>")
+    (out / REPORT_HTML).write_text("".join(parts))
+    return out / REPORT_MD

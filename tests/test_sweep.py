@@ -1,0 +1,109 @@
+"""`emorl sweep` and `emorl report`: backends agree, resume works, bad specs stop early."""
+
+import json
+
+import pytest
+
+from emorl.cli import main
+from emorl.experiments import records
+from emorl.experiments.report import report
+from emorl.experiments.sweep import SweepConfig, load_results, plan, sweep
+from emorl.world.khepera import ARENA_XML
+
+TINY = ("duration=6", "figures=false", "record=false")
+
+
+def tiny(tmp_path, name, **changes):
+    base = dict(
+        out=str(tmp_path / name),
+        grid=("mind.controller.selection=learned,random",),
+        set=TINY,
+        seeds=2,
+        workers=2,
+        progress=False,
+        report=False,
+    )
+    return SweepConfig(**{**base, **changes})
+
+
+def summaries(root):
+    data = json.loads((root / "sweep.json").read_text())
+    out = {}
+    for trial in data["trials"]:
+        summary = records.read_json(root / trial["folder"] / "summary.json")
+        out[(trial["condition"], trial["seed"])] = summary
+    return out
+
+
+def test_serial_process_and_ray_backends_give_identical_summaries(tmp_path):
+    serial = summaries(sweep(tiny(tmp_path, "serial", backend="serial")))
+    process = summaries(sweep(tiny(tmp_path, "process", backend="process")))
+    assert len(serial) == 4 and serial == process
+    pytest.importorskip("ray", reason="the ray extra is installed in CI (pip install .[ray])")
+    ray = summaries(sweep(tiny(tmp_path, "ray", backend="ray")))
+    assert ray == serial
+
+
+def test_an_interrupted_sweep_rerun_finishes_only_the_missing_trials(tmp_path):
+    full = sweep(tiny(tmp_path, "full", backend="serial"))
+    report(full)
+    spec = tiny(tmp_path, "resumed", backend="serial")
+    trials = plan(spec)
+    # Interrupt: run the first trial only, and leave the second half-written.
+    from emorl.experiments.sweep import run_trial
+
+    run_trial(trials[0])
+    run_trial(trials[1])
+    (tmp_path / "resumed" / trials[1].folder.split("resumed/")[1] / "status.json").write_text(
+        json.dumps({"state": "running", "rows": 0, "error": None})
+    )
+    first = tmp_path / trials[0].folder.split(str(tmp_path) + "/")[1] / "summary.json"
+    stamp = first.stat().st_mtime_ns
+    resumed = sweep(spec)
+    assert first.stat().st_mtime_ns == stamp, "a finished trial was run again"
+    assert summaries(resumed) == summaries(full)
+    report(resumed)
+    strip = lambda text: text.replace("resumed", "X").replace("full", "X")  # noqa: E731
+    assert strip((resumed / "report.md").read_text()) == strip((full / "report.md").read_text())
+
+
+def test_a_failing_trial_is_recorded_and_the_sweep_goes_on(tmp_path):
+    bad_model = tmp_path / "broken.xml"
+    bad_model.write_text("<mujoco><worldbody><geom type='sphere' size='1'/></worldbody></mujoco>")
+    good_model = ARENA_XML
+    spec = tiny(
+        tmp_path,
+        "failing",
+        backend="serial",
+        seeds=1,
+        grid=(f"task.model={bad_model},{good_model}", "mind.controller.selection=learned,random"),
+    )
+    root = sweep(spec)
+    results = load_results(root)
+    assert len(results) == 4
+    failed = [r for r in results if "error" in r]
+    assert len(failed) == 2 and all("missing" in r["error"] for r in failed)
+    assert sum("summary" in r for r in results) == 2
+    report(root)
+    assert "Failed or missing trials" in (root / "report.md").read_text()
+
+
+@pytest.mark.parametrize(
+    "args, message",
+    [
+        (["--grid", "mind.controller.bogus=1,2"], "unknown config field 'mind.controller.bogus'"),
+        ([], "empty grid"),
+        (["--grid", "mind.controller.reward=emotion,cake"], "choose one of emotion, sensation"),
+        (["--grid", "seed"], "write it as FIELD=VALUE"),
+        (["--grid", "seed=1", "--seeds", "0"], "need at least 1 seed"),
+        (["--preset", "nope"], "unknown preset 'nope'"),
+        (["--grid", "duration=abc"], "must be a number"),
+    ],
+)
+def test_bad_sweep_specs_get_one_line_errors_before_any_trial(tmp_path, args, message):
+    out = tmp_path / "sweep"
+    with pytest.raises(SystemExit) as stop:
+        main(["sweep", "--out", str(out), *args])
+    text = str(stop.value.code)
+    assert len(text.splitlines()) == 1 and message in text, text
+    assert not (out / "trials").exists()

@@ -1,0 +1,408 @@
+"""The web viewer on real run folders: replayed poses, bad folders, live runs, sweeps,
+a real browser (Playwright + Debian's chromium) on the served page and on an export."""
+
+from __future__ import annotations
+
+import io
+import json
+import shutil
+import socket
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+import pyarrow.parquet as pq
+import pytest
+from PIL import Image
+
+from emorl.experiments import records
+from emorl.experiments.config import RunConfig, replace
+from emorl.experiments.records import RolloutWriter, RunFolderError, create_run_folder
+from emorl.experiments.run import run
+from emorl.viewer import launch_background
+from emorl.viewer.app import ViewerApp, ViewerStyle, export_html, serve
+from emorl.viewer.cli import main as cli_main
+from emorl.viewer.data import EVENT_KINDS, next_event, open_target, wait_for_rows
+from emorl.viewer.scene import ROBOT_PATH
+from emorl.viewer.style import PlaybackStyle
+
+CHROMIUM = Path("/usr/bin/chromium")
+CHROMIUM_ARGS = [
+    "--headless",
+    "--no-sandbox",
+    "--disable-background-networking",
+    "--disable-gpu",
+    "--disable-component-update",
+    "--disable-sync",
+    "--no-first-run",
+]
+DOCS_SCREENSHOT = Path(__file__).resolve().parents[1] / "docs" / "figures" / "viewer.png"
+VIEWPORT = {"width": 1600, "height": 1000}
+RUN_SECONDS = 10.0
+"""Long enough for seed 1's robot to leave its start and follow a wall."""
+SETTLE_S = 1.5
+"""Wall time for the page to receive and draw a change (software WebGL is slow)."""
+LOAD_TIMEOUT_MS = 30_000
+LIVE_CHUNK = 100
+LIVE_TIMEOUT_S = 10.0
+LIVE_POLL_S = 0.1
+POSE_ATOL = 1e-9
+
+
+def _run(folder: Path, seed: int, **changes) -> Path:
+    config = replace(
+        RunConfig(),
+        {
+            "seed": seed,
+            "quick": True,
+            "quick_duration": RUN_SECONDS,
+            "out": str(folder),
+            "overwrite": True,
+            "progress": False,
+            "figures": False,
+            **changes,
+        },
+    )
+    return run(config)
+
+
+@pytest.fixture(scope="module")
+def sweep(tmp_path_factory) -> Path:
+    """A sweep folder of three real runs (two conditions), as `emorl sweep` lays it out."""
+    root = tmp_path_factory.mktemp("sweep")
+    trials = [("learned", 1), ("learned", 2), ("random", 1)]
+    for condition, seed in trials:
+        changes = {"mind.controller.selection": condition}
+        _run(root / f"{condition}-{seed}", seed, **changes)
+    sweep = {
+        "trials": [
+            {"condition": c, "seed": s, "folder": f"{c}-{s}", "state": "finished"}
+            for c, s in trials
+        ]
+    }
+    (root / "sweep.json").write_text(json.dumps(sweep))
+    return root
+
+
+@pytest.fixture(scope="module")
+def run_folder(sweep: Path) -> Path:
+    return sweep / "learned-1"
+
+
+@pytest.fixture()
+def app(run_folder: Path):
+    viewer = serve(run_folder, port=0)
+    yield viewer
+    viewer.close()
+
+
+@pytest.fixture(scope="module")
+def browser():
+    """Debian's chromium through Playwright; missing chromium is a failure, not a skip."""
+    if not CHROMIUM.exists():
+        pytest.fail(
+            f"{CHROMIUM} is missing: the viewer's browser tests need Debian's chromium"
+            " (apt-get install chromium fonts-dejavu-core)",
+            pytrace=False,
+        )
+    from playwright.sync_api import sync_playwright
+
+    with sync_playwright() as playwright:
+        chromium = playwright.chromium.launch(
+            executable_path=str(CHROMIUM), headless=True, args=CHROMIUM_ARGS
+        )
+        yield chromium
+        chromium.close()
+
+
+def _free_port() -> int:
+    with socket.socket() as probe:
+        probe.bind(("127.0.0.1", 0))
+        return probe.getsockname()[1]
+
+
+def _port_open(port: int) -> bool:
+    with socket.socket() as probe:
+        probe.settimeout(0.5)
+        return probe.connect_ex(("127.0.0.1", port)) == 0
+
+
+def _recorded_pose(folder: Path) -> np.ndarray:
+    """x, y, heading read straight from the Parquet file, not through the viewer."""
+    table = pq.read_table(folder / records.ROLLOUT_FILE, columns=["x", "y", "heading"])
+    return np.stack([table.column(c).to_numpy() for c in ("x", "y", "heading")], axis=1)
+
+
+def _robot(app: ViewerApp):
+    handle = app.server.scene.get_handle_by_name(ROBOT_PATH)
+    assert handle is not None, "the scene has no robot frame"
+    return handle
+
+
+def _wait(condition, timeout: float = LIVE_TIMEOUT_S) -> bool:
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if condition():
+            return True
+        time.sleep(0.1)
+    return condition()
+
+
+def _close_notifications(page) -> None:
+    """Software WebGL makes viser show a warning toast; it would cover the scene."""
+    for button in page.locator(".mantine-Notification-closeButton").all():
+        button.click()
+
+
+def _canvas_spread(png: bytes) -> float:
+    pixels = np.asarray(Image.open(io.BytesIO(png)).convert("L"), dtype=np.float64)
+    return float(pixels.std())
+
+
+# --------------------------------------------------------------------------- replay
+
+
+def test_replayed_pose_equals_recorded_pose(app: ViewerApp, run_folder: Path):
+    recorded = _recorded_pose(run_folder)
+    z = float(app.replay.model.body("khepera").pos[2])
+    robot = _robot(app)
+    for frame in np.linspace(0, len(recorded) - 1, 7).astype(int):
+        app.set_frame(int(frame))
+        x, y, heading = recorded[frame]
+        np.testing.assert_allclose(robot.position, [x, y, z], atol=POSE_ATOL)
+        w, qx, qy, qz = robot.wxyz
+        assert abs(qx) < POSE_ATOL and abs(qy) < POSE_ATOL
+        np.testing.assert_allclose(2.0 * np.arctan2(qz, w), heading, atol=POSE_ATOL)
+
+
+def test_lamps_rays_and_wheels_follow_the_rows(app: ViewerApp):
+    replay, scene = app.replay, app.scene
+    frame = replay.n // 2
+    app.set_frame(frame)
+    for i, lit in enumerate(replay.lamp_lit[frame]):
+        assert scene.lamp_lit_nodes[i].visible == lit
+        assert scene.lamp_dark_nodes[i].visible == (not lit)
+    assert scene.ir_range == pytest.approx(0.06)  # the last ir_table_distance entry
+    assert scene.ir_rays.points.shape == (replay.ir.shape[1], 2, 3)
+    lengths = np.linalg.norm(np.diff(scene.ir_rays.points, axis=1)[:, 0], axis=1)
+    np.testing.assert_allclose(lengths, scene.ir_range, rtol=1e-6)
+    assert len(scene.spinners) == 2, "both wheels should spin from the recorded speeds"
+    before = [s.handle.wxyz.copy() for s in scene.spinners]
+    app.set_frame(replay.n - 1)
+    after = [s.handle.wxyz for s in scene.spinners]
+    assert any(not np.allclose(b, a) for b, a in zip(before, after, strict=True))
+
+
+def test_timeline_jumps_to_each_event(app: ViewerApp, run_folder: Path):
+    table = records.load_rollout(run_folder)
+    decisions = np.flatnonzero(table.column("decision").to_numpy(zero_copy_only=False))
+    dominant = np.asarray(table.column("dominant").to_pylist())
+    changes = np.flatnonzero(dominant[1:] != dominant[:-1]) + 1
+    assert len(decisions) > 1
+    app.set_frame(0)
+    assert app.jump("decision") == next(d for d in decisions if d > 0)
+    assert app.frame == next(d for d in decisions if d > 0)
+    if len(changes):
+        app.set_frame(0)
+        assert app.jump("emotion") == changes[0]
+    for kind in EVENT_KINDS:
+        assert next_event(app.replay, kind, app.replay.n - 1) is None
+
+
+def test_play_pause_and_speed(app: ViewerApp):
+    app.set_frame(0)
+    app.set_speed(16.0)
+    app.play()
+    assert _wait(lambda: app.frame > 0, timeout=5.0), "playback did not advance"
+    app.play(False)
+    time.sleep(SETTLE_S / 3)
+    paused_at = app.frame
+    time.sleep(SETTLE_S / 3)
+    assert app.frame == paused_at, "playback went on after pause"
+    with pytest.raises(ValueError):
+        app.set_speed(3.0)
+
+
+# --------------------------------------------------------------------------- bad input
+
+
+def _truncated_copy(run_folder: Path, tmp_path: Path) -> Path:
+    broken = tmp_path / "truncated"
+    shutil.copytree(run_folder, broken)
+    rollout = broken / records.ROLLOUT_FILE
+    rollout.write_bytes(rollout.read_bytes()[: rollout.stat().st_size // 2])
+    return broken
+
+
+def _bad_folders(run_folder: Path, tmp_path: Path) -> dict[str, Path]:
+    not_run = tmp_path / "not-a-run"
+    not_run.mkdir()
+    (not_run / "notes.txt").write_text("hello")
+    bad_model = tmp_path / "bad-model"
+    shutil.copytree(run_folder, bad_model)
+    (bad_model / "model.xml").write_text("<mujoco><worldbody><geom type='nope'/></worldbody>")
+    return {
+        "does not exist": tmp_path / "missing",
+        "truncated or corrupt": _truncated_copy(run_folder, tmp_path),
+        "neither a run folder": not_run,
+        "not valid MJCF": bad_model,
+    }
+
+
+def test_bad_folders_fail_in_one_line_before_serving(run_folder: Path, tmp_path: Path):
+    for expected, folder in _bad_folders(run_folder, tmp_path).items():
+        port = _free_port()
+        with pytest.raises(RunFolderError) as error:
+            serve(folder, port=port)
+        message = str(error.value)
+        assert expected in message and "\n" not in message
+        assert not _port_open(port), f"a server is listening after {expected!r}"
+        with pytest.raises(SystemExit) as exit_:
+            cli_main([str(folder), "--port", str(port)])
+        assert str(exit_.value).startswith("emorl view: ") and "\n" not in str(exit_.value)
+        assert not _port_open(port)
+
+
+def test_cli_module_prints_a_one_line_error(run_folder: Path, tmp_path: Path):
+    broken = _truncated_copy(run_folder, tmp_path)
+    result = subprocess.run(
+        [sys.executable, "-m", "emorl.viewer", str(broken)], capture_output=True, text=True
+    )
+    assert result.returncode == 1
+    assert result.stderr.count("\n") == 1 and result.stderr.startswith("emorl view: ")
+
+
+# --------------------------------------------------------------------------- live runs
+
+
+def test_live_run_is_followed_until_the_user_scrubs_back(run_folder: Path, tmp_path: Path):
+    """Replays a finished run's rows through the real writer, as a run in progress would."""
+    rows = records.load_rollout(run_folder).to_pylist()
+    live = create_run_folder(tmp_path / "live")
+    for name in (records.CONFIG_FILE, records.METADATA_FILE, "model.xml"):
+        shutil.copy(run_folder / name, live / name)
+    writer = RolloutWriter(live, chunk_rows=LIVE_CHUNK)
+    waited = threading.Thread(
+        target=wait_for_rows, args=(live, LIVE_POLL_S, LIVE_TIMEOUT_S, lambda _: None)
+    )
+    waited.start()
+    for row in rows[: 2 * LIVE_CHUNK]:
+        writer.append(row)
+    waited.join(timeout=LIVE_TIMEOUT_S)
+    assert not waited.is_alive(), "wait_for_rows did not see the first part"
+    style = ViewerStyle(playback=PlaybackStyle(follow_poll_seconds=LIVE_POLL_S))
+    viewer = serve(live, port=0, style=style)
+    try:
+        assert viewer.replay.running and viewer.following
+        assert viewer.frame == 2 * LIVE_CHUNK - 1
+        for row in rows[2 * LIVE_CHUNK : 4 * LIVE_CHUNK]:
+            writer.append(row)
+        assert _wait(lambda: viewer.replay.n == 4 * LIVE_CHUNK), "new parts were not loaded"
+        assert _wait(lambda: viewer.frame == 4 * LIVE_CHUNK - 1), "the view left the live end"
+        viewer.set_frame(10)  # the user scrubs back: stay there while the run goes on
+        assert not viewer.following
+        for row in rows[4 * LIVE_CHUNK :]:
+            writer.append(row)
+        writer.close()
+        assert _wait(lambda: not viewer.replay.running), "the finished run was not reloaded"
+        assert viewer.replay.n == len(rows) and viewer.frame == 10
+    finally:
+        viewer.close()
+
+
+def test_launch_background_serves_the_run(run_folder: Path):
+    port = _free_port()
+    process = launch_background(run_folder, port=port)
+    try:
+        assert _wait(lambda: _port_open(port), timeout=30.0), "the background viewer never served"
+        assert process.poll() is None
+    finally:
+        process.terminate()
+        process.wait(timeout=10)
+
+
+# --------------------------------------------------------------------------- sweeps
+
+
+def test_sweep_switches_runs_without_restarting(sweep: Path):
+    target = open_target(sweep)
+    assert target.is_sweep and target.conditions == ["learned", "random"]
+    assert target.seeds("learned") == [1, 2]
+    viewer = serve(sweep, port=0)
+    try:
+        port = viewer.server.get_port()
+        assert viewer.trial.condition == "learned" and viewer.trial.seed == 1
+        assert viewer._condition.options == ("learned", "random")
+        viewer.select("random", 1)
+        assert viewer.replay.folder == sweep / "random-1"
+        assert not viewer.plots.handles["q"].visible, "a random controller has no Q values"
+        viewer.set_frame(viewer.replay.n - 1)
+        x, y, _ = _recorded_pose(sweep / "random-1")[-1]
+        np.testing.assert_allclose(_robot(viewer).position[:2], [x, y], atol=POSE_ATOL)
+        viewer.select("learned", 2)
+        assert viewer.replay.folder == sweep / "learned-2"
+        assert viewer.server.get_port() == port
+    finally:
+        viewer.close()
+
+
+# --------------------------------------------------------------------------- browser
+
+
+def test_browser_shows_scene_plots_and_moves_the_robot(app: ViewerApp, browser, tmp_path):
+    page = browser.new_page(viewport=VIEWPORT)
+    try:
+        page.goto(app.url)
+        page.wait_for_selector("canvas", timeout=LOAD_TIMEOUT_MS)
+        for label in ("Timeline", "Play", "Emotion intensities", "Hormones", "Energy", "Q values"):
+            page.get_by_text(label).first.wait_for(timeout=LOAD_TIMEOUT_MS)
+        assert page.locator(".uplot canvas").count() >= 5, "the plots did not render"
+        _close_notifications(page)
+        robot = _robot(app)
+        app.set_frame(0)
+        time.sleep(SETTLE_S)
+        start = robot.position.copy()
+        first = page.screenshot()
+        page.get_by_role("button", name="+1 s").click()  # the user nudges the timeline
+        assert _wait(lambda: app.frame == round(1.0 / app.replay.dt))
+        closest = int(np.argmax(app.replay.ir.max(axis=1)))  # red rays make a telling picture
+        app.set_frame(closest if closest > 0 else app.replay.n - 1)
+        time.sleep(SETTLE_S)
+        assert np.linalg.norm(robot.position[:2] - start[:2]) > app.scene.style.trail_thickness
+        last = page.screenshot(path=str(tmp_path / "viewer.png"))
+        assert first != last, "the page did not change when the timeline moved"
+        assert _canvas_spread(last) > 0, "the page is blank"
+        DOCS_SCREENSHOT.parent.mkdir(parents=True, exist_ok=True)
+        shutil.copy(tmp_path / "viewer.png", DOCS_SCREENSHOT)
+    finally:
+        page.close()
+
+
+def test_exported_html_plays_without_a_server(run_folder: Path, browser, tmp_path):
+    out = export_html(run_folder, tmp_path / "replay.html")
+    html = out.read_text()
+    assert "__VISER_EMBED_DATA__" in html
+    page = browser.new_page(viewport=VIEWPORT)
+    requests: list[str] = []
+    failed: list[str] = []
+    console: list[str] = []
+    page.on("request", lambda request: requests.append(request.url))
+    page.on("requestfailed", lambda request: failed.append(request.url))
+    page.on("console", lambda message: console.append(message.text))
+    try:
+        page.goto(out.as_uri())
+        canvas = page.wait_for_selector("canvas", timeout=LOAD_TIMEOUT_MS)
+        assert _wait(lambda: any("Embedded data loaded" in m for m in console)), console
+        _close_notifications(page)
+        time.sleep(SETTLE_S)
+        assert _canvas_spread(canvas.screenshot()) > 0, "the exported scene did not render"
+        page.screenshot(path=str(tmp_path / "export.png"))
+    finally:
+        page.close()
+    assert not failed, f"failed requests: {failed}"
+    remote = [u for u in requests if not u.startswith(("file:", "data:", "blob:"))]
+    assert not remote, f"the export asked a server for {remote}"
+    assert not any("Connecting to" in m for m in console)
