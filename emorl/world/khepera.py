@@ -29,6 +29,9 @@ ROBOT_GROUP = 2
 OCCLUDER_GROUPS = (0, 1)
 """Geom groups a light ray can hit: walls and floor (0) and lamps (1), never the robot (2)."""
 
+_SENSOR_STAGE = int(mj.mjtDisableBit.mjDSBL_SENSOR)
+"""The disable flag of MuJoCo's sensor stage (see `KheperaPhysics.step`)."""
+
 REQUIRED_NUMERICS = (
     "ir_table_distance",
     "ir_table_counts",
@@ -168,6 +171,38 @@ class KheperaPhysics(mujoco.Physics):
     def numeric(self, name: str) -> np.ndarray:
         """A `<custom><numeric>` field of the MJCF, as a float array."""
         return np.array(self.model.ptr.numeric(name).data, dtype=np.float64)
+
+    def step(self, nstep: int = 1) -> None:
+        """Advance `nstep` physics steps, evaluating the sensors once, for the state read.
+
+        dm_control's step (`legacy_step`) is mj_step2, then mj_step `nstep - 1` times, then
+        mj_step1, so that `data` is in sync with the new state; MuJoCo evaluates every
+        sensor inside each of those calls, but the task reads `sensordata` only after the
+        last one. Sensors never feed back into the dynamics, so the same calls run here with
+        the sensor stage switched off, except where a reading the task sees is made: the
+        acceleration-stage sensors (the bumper's touch) in the last mj_step2, and the
+        position and velocity ones (the rangefinders, joint speeds) in the final mj_step1.
+        The last mj_step is split into its two halves, mj_step1 + mj_step2, to allow that.
+        qpos, qvel, warmstarts and every reading stay bit for bit those of dm_control's
+        step (tests/test_determinism.py pins a rollout); the rangefinders, a third of
+        mj_step's cost, are cast once per control step instead of `nstep` times.
+        """
+        model, data = self.model.ptr, self.data.ptr
+        if not self.legacy_step or model.opt.integrator == mj.mjtIntegrator.mjINT_RK4 or nstep < 2:
+            super().step(nstep)  # dm_control's own stepping for the cases not handled here
+            return
+        flags = model.opt.disableflags
+        with self.check_invalid_state():
+            model.opt.disableflags = flags | _SENSOR_STAGE
+            try:
+                mj.mj_step2(model, data)
+                if nstep > 2:
+                    mj.mj_step(model, data, nstep - 2)
+                mj.mj_step1(model, data)
+            finally:
+                model.opt.disableflags = flags
+            mj.mj_step2(model, data)
+            mj.mj_step1(model, data)
 
     # The robot -----------------------------------------------------------------
 
