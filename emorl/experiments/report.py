@@ -199,7 +199,8 @@ def figures(root: Path, data, out: Path) -> list[str]:
                 ax.fill_between(t, [ci.low for ci in cis], [ci.high for ci in cis], alpha=0.15)
         ax.set_title(f"{METRICS[metric]} over time (mean, 95 % CI over seeds)")
         ax.set_xlabel("simulated time (min)")
-    axes[1].legend(fontsize=7, ncol=2)
+    if axes[1].get_legend_handles_labels()[0]:
+        axes[1].legend(fontsize=7, ncol=2)
     names.append(_save(fig, out / "learning_curves.png"))
 
     metrics = ("deaths_per_hour", "mean_energy", "collisions_per_hour", "decisions_per_hour")
@@ -245,8 +246,9 @@ def report(root: Path, out: Path | None = None, cfg: ReportConfig = ReportConfig
     root = Path(root)
     out = Path(out) if out else root
     data, failed = collect(root, cfg)
-    rows = [judge(c, data, cfg) for c in CLAIMS]
-    support = [judge(c, data, cfg) for c in SUPPORTING]
+    present = set(data) | {f["condition"] for f in failed}
+    rows = [judge(c, data, cfg) for c in CLAIMS if {c.a, c.b} & present]
+    support = [judge(c, data, cfg) for c in SUPPORTING if {c.a, c.b} & present]
     names = figures(root, data, out / FIGURES) if data else []
 
     condition_rows = []
@@ -264,9 +266,13 @@ def report(root: Path, out: Path | None = None, cfg: ReportConfig = ReportConfig
            f"'no difference' (margin {cfg.deaths_margin:g} deaths/h), non-inferiority for "
            f"'at least as good'; alpha = {cfg.alpha:g}. A claim that does not reproduce is "
            "reported as such.", ""]  # fmt: skip
-    md += ["## Claims", ""] + _md_table(rows, COLUMNS, HEADERS) + [""]
-    md += ["Why each verdict:", ""] + [f"- {r['claim']}: {r['why']}" for r in rows] + [""]
-    md += ["## Supporting comparisons", ""] + _md_table(support, COLUMNS, HEADERS) + [""]
+    if rows:
+        md += ["## Claims", ""] + _md_table(rows, COLUMNS, HEADERS) + [""]
+        md += ["Why each verdict:", ""] + [f"- {r['claim']}: {r['why']}" for r in rows] + [""]
+        md += ["## Supporting comparisons", ""] + _md_table(support, COLUMNS, HEADERS) + [""]
+    else:
+        md += ["This sweep has none of the conditions the paper's claims compare "
+               "(`emorl sweep --preset paper` runs them); conditions only.", ""]  # fmt: skip
     md += ["## Conditions", ""] + _md_table(condition_rows, ccols, cheads) + [""]
     if failed:
         md += ["## Failed or missing trials", ""]
@@ -274,15 +280,20 @@ def report(root: Path, out: Path | None = None, cfg: ReportConfig = ReportConfig
     md += ["## Figures", ""] + [f"![{n}]({FIGURES}/{n})" for n in names] + [""]
     (out / REPORT_MD).write_text("\n".join(md))
 
-    parts = ["<!doctype html><html><head><meta charset='utf-8'><title>emorl report</title>",
-             "<style>body{font-family:sans-serif;margin:2em}table{border-collapse:collapse}"
-             "td,th{border:1px solid #ccc;padding:4px 8px;font-size:13px}</style></head><body>",
-             "<h1>emorl: does the sweep reproduce the paper's claims?</h1>",
-             f"<p>{html.escape(md[2])}</p>",
-             "<h2>Claims</h2>", _html_table(rows, COLUMNS, HEADERS), "<ul>",
-             *[f"<li>{html.escape(r['claim'])}: {html.escape(r['why'])}</li>" for r in rows],
-             "</ul><h2>Supporting comparisons</h2>", _html_table(support, COLUMNS, HEADERS),
-             "<h2>Conditions</h2>", _html_table(condition_rows, ccols, cheads)]  # fmt: skip
+    parts = [
+        "<!doctype html><html><head><meta charset='utf-8'><title>emorl report</title>",
+        "<style>body{font-family:sans-serif;margin:2em}table{border-collapse:collapse}"
+        "td,th{border:1px solid #ccc;padding:4px 8px;font-size:13px}</style></head><body>",
+        "<h1>emorl: does the sweep reproduce the paper's claims?</h1>",
+        f"<p>{html.escape(md[2])}</p>",
+    ]
+    if rows:
+        parts += ["<h2>Claims</h2>", _html_table(rows, COLUMNS, HEADERS), "<ul>"]
+        parts += [f"<li>{html.escape(r['claim'])}: {html.escape(r['why'])}</li>" for r in rows]
+        parts += ["</ul><h2>Supporting comparisons</h2>", _html_table(support, COLUMNS, HEADERS)]
+    else:
+        parts.append(f"<p>{html.escape(md[4])}</p>")
+    parts += ["<h2>Conditions</h2>", _html_table(condition_rows, ccols, cheads)]
     if failed:
         parts.append("<h2>Failed or missing trials</h2><ul>")
         parts += [f"<li>{html.escape(f['condition'])} seed {f['seed']}: "

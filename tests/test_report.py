@@ -1,0 +1,69 @@
+"""The report's numbers: intervals and tests as scipy computes them, on known data."""
+
+import json
+
+import numpy as np
+from scipy import stats as sps
+
+from emorl.experiments import records
+from emorl.experiments.report import CLAIMS, ReportConfig, collect, judge, report
+
+
+def known_sweep(tmp_path, values: dict[str, list[float]]):
+    """A sweep folder whose trials' summaries hold the given deaths per hour."""
+    root = tmp_path / "sweep"
+    trials = []
+    for condition, deaths in values.items():
+        for seed, d in enumerate(deaths):
+            folder = root / "trials" / condition / f"seed-{seed}"
+            folder.mkdir(parents=True)
+            summary = {
+                "deaths_per_hour": d, "mean_energy": 0.5 + d / 100, "collisions_per_hour": 1.0,
+                "decisions_per_hour": 100.0 + d, "eaten_per_hour": 1.0,
+                "emotion_changes_per_hour": 50.0 - d, "learning_curve": [],
+                "time_per_emotion": {"happiness": 0.5, "sadness": 0.2, "fear": 0.1,
+                                     "anger": 0.1, "neutral": 0.1},
+            }  # fmt: skip
+            records.write_json(folder / "summary.json", summary)
+            records.write_status(folder, records.STATE_FINISHED, 0)
+            trials.append({"condition": condition, "seed": seed,
+                           "folder": str(folder.relative_to(root))})  # fmt: skip
+    records.write_json(root / "sweep.json", {"trials": trials})
+    return root
+
+
+def test_claim_rows_match_scipy(tmp_path):
+    rng = np.random.default_rng(0)
+    emotion = list(rng.normal(1.0, 0.5, 10))
+    random = list(rng.normal(4.0, 1.0, 10))
+    root = known_sweep(tmp_path, {"emotion": emotion, "random": random})
+    data, failed = collect(root, ReportConfig())
+    assert not failed
+    row = judge(CLAIMS[0], data, ReportConfig())
+    low, high = sps.t.interval(0.95, 9, loc=np.mean(emotion), scale=sps.sem(emotion))
+    assert row["a"] == f"{np.mean(emotion):.3g} [{low:.3g}, {high:.3g}]"
+    p = sps.ttest_ind(emotion, random, equal_var=False, alternative="less").pvalue
+    assert row["p"] == f"{p:.3g}"
+    assert row["verdict"] == "reproduced"
+
+
+def test_a_claim_that_does_not_hold_is_reported_as_not_reproduced(tmp_path):
+    rng = np.random.default_rng(1)
+    root = known_sweep(tmp_path, {"emotion": list(rng.normal(6, 0.5, 10)),
+                                  "random": list(rng.normal(3, 0.5, 10))})  # fmt: skip
+    path = report(root)
+    text = path.read_text()
+    line = next(t for t in text.splitlines() if t.startswith("| 1."))
+    assert "not reproduced" in line
+    html = (root / "report.html").read_text()
+    assert "not reproduced" in html and "<table>" in html
+    for name in ("learning_curves.png", "conditions.png", "emotions.png"):
+        assert (root / "figures" / name).stat().st_size > 1000
+
+
+def test_missing_conditions_are_inconclusive_not_guessed(tmp_path):
+    root = known_sweep(tmp_path, {"emotion": [1.0, 2.0, 1.5], "every-step": [3.0]})
+    data, _ = collect(root, ReportConfig())
+    row = judge(CLAIMS[1], data, ReportConfig())
+    assert row["verdict"] == "inconclusive" and "fewer than 2" in row["why"]
+    json.dumps(row)
