@@ -25,7 +25,8 @@ from emorl.experiments.run import run
 from emorl.viewer import launch_background
 from emorl.viewer.app import ViewerApp, ViewerStyle, export_html, serve
 from emorl.viewer.cli import main as cli_main
-from emorl.viewer.data import EVENT_KINDS, next_event, open_target, wait_for_rows
+from emorl.viewer.data import EVENT_KINDS, next_event, open_target
+from emorl.viewer.live import wait_for_rows
 from emorl.viewer.scene import ROBOT_PATH
 from emorl.viewer.style import PlaybackStyle
 

@@ -40,6 +40,10 @@ class BehaviourConfig:
     """Fraction of full speed when the light is straight ahead."""
     seek_turn: float = 1.2
     """Turn gain (fraction of full speed per radian of bearing) toward the light."""
+    seek_slowest: float = 0.15
+    """Fraction of `seek_speed` left when the IR says the lamp is touching: the robot
+    slows as it closes in, so a seek ends in a gentle bump (a hard hit hurts, and the fear
+    would hide the reward of the food the bump releases)."""
     wall_counts: float = 400.0
     """IR counts of the side sensor to hold while following a wall (about 37 mm)."""
     wall_gain: float = 0.002
@@ -97,7 +101,7 @@ class Behaviours:
         if behaviour == 0:
             return self.avoid(obs["ir"])
         if behaviour == 1:
-            return self.seek(obs["light"])
+            return self.seek(obs["light"], obs["ir"])
         return self.wall(obs["ir"])
 
     def _drive(self, forward: float, turn: float) -> np.ndarray:
@@ -121,14 +125,15 @@ class Behaviours:
         away = np.arctan2(-np.sin(bearing), -np.cos(bearing))
         return self._drive(cfg.avoid_speed, cfg.avoid_turn * away)
 
-    def seek(self, light: np.ndarray) -> np.ndarray:
-        """Steer toward the brightest light; still if no light is seen."""
+    def seek(self, light: np.ndarray, ir: np.ndarray) -> np.ndarray:
+        """Steer toward the brightest light, slowing near it; still if no light is seen."""
         cfg = self.cfg
         level = self.light_level(light)
         if level.max() < cfg.light_level:
             return np.zeros(2)
         bearing = np.arctan2(level @ self.sin, level @ self.cos)
-        forward = cfg.seek_speed * max(0.0, np.cos(bearing))
+        closing = max(cfg.seek_slowest, 1.0 - float(ir.max()) / self.ir_max)
+        forward = cfg.seek_speed * closing * max(0.0, np.cos(bearing))
         return self._drive(forward, cfg.seek_turn * bearing)
 
     def wall(self, ir: np.ndarray) -> np.ndarray:

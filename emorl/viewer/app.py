@@ -14,6 +14,7 @@ import itertools
 import os
 import threading
 import time
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -23,7 +24,6 @@ from emorl.experiments.records import RunFolderError
 from emorl.viewer.data import (
     EVENT_KINDS,
     Replay,
-    RunWatcher,
     Target,
     Trial,
     first_replay,
@@ -31,6 +31,7 @@ from emorl.viewer.data import (
     next_event,
     open_target,
 )
+from emorl.viewer.live import RunWatcher
 from emorl.viewer.plots import PlotPanel, readout
 from emorl.viewer.scene import ReplayScene
 from emorl.viewer.style import PlaybackStyle, PlotStyle, SceneStyle
@@ -86,8 +87,11 @@ class ViewerApp:
         host: str = DEFAULT_HOST,
         port: int = DEFAULT_PORT,
         style: ViewerStyle | None = None,
+        on_run_end: Callable[[], None] | None = None,
     ):
         self.target = target
+        self.on_run_end = on_run_end
+        """Called once when a followed run finishes or fails (e.g. to restore priority)."""
         self.trial = trial
         self.replay = replay
         self.style = style or ViewerStyle()
@@ -109,6 +113,8 @@ class ViewerApp:
         self._threads = [threading.Thread(target=self._play_loop, daemon=True)]
         self._threads[0].start()
         self._start_follower()
+        if not replay.running:
+            self._run_ended()
 
     # ------------------------------------------------------------------ public
 
@@ -428,7 +434,13 @@ class ViewerApp:
                 self._note("" if replay.running else f"run {replay.status['state']}")
                 self._show(replay.n - 1 if self.following else self.frame, user=False)
             if not replay.running:
+                self._run_ended()
                 return
+
+    def _run_ended(self) -> None:
+        if self.on_run_end is not None:
+            self.on_run_end()
+            self.on_run_end = None
 
 
 def serve(
@@ -436,6 +448,7 @@ def serve(
     host: str = DEFAULT_HOST,
     port: int = DEFAULT_PORT,
     style: ViewerStyle | None = None,
+    on_run_end: Callable[[], None] | None = None,
 ) -> ViewerApp:
     """Check PATH (run or sweep folder) completely, then start serving it.
 
@@ -444,7 +457,7 @@ def serve(
     """
     target = open_target(Path(path))
     trial, replay = first_replay(target)
-    return ViewerApp(target, trial, replay, host=host, port=port, style=style)
+    return ViewerApp(target, trial, replay, host, port, style, on_run_end)
 
 
 def export_frames(replay: Replay, fps: float, max_frames: int) -> np.ndarray:

@@ -10,6 +10,8 @@ from emorl.experiments.records import RunFolderError
 
 PROG = "emorl view"
 BYTES_PER_MB = 1e6
+NICE_FALLBACK = 19
+"""Where idle scheduling is missing (not Linux), the lowest ordinary priority."""
 
 
 def parser() -> argparse.ArgumentParser:
@@ -45,7 +47,9 @@ def parser() -> argparse.ArgumentParser:
         help=f"most frames in the export; fps is lowered beyond (default {EXPORT_MAX_FRAMES})",
     )
     p.add_argument(
-        "--nice", type=int, default=0, help="lower the viewer's CPU priority by this much"
+        "--background",
+        action="store_true",
+        help="yield the CPU to the run being followed (idle priority until it ends)",
     )
     return p
 
@@ -55,21 +59,25 @@ def main(argv: list[str]) -> None:
     args = parser().parse_args(argv)
     if args.export_fps <= 0 or args.export_max_frames < 2:
         raise SystemExit(f"{PROG}: --export-fps must be > 0 and --export-max-frames >= 2")
-    if args.nice:
-        os.nice(args.nice)
-    from emorl.viewer.app import export_html, serve
-    from emorl.viewer.data import SWEEP_FILE, wait_for_rows
+    # Light imports first: a background viewer waits for the run's first rows before it
+    # loads viser and MuJoCo, and at idle priority it never takes CPU from the run.
+    from emorl.viewer.live import SWEEP_FILE, idle_priority, normal_priority, wait_for_rows
     from emorl.viewer.style import PlaybackStyle
 
+    if args.background and not idle_priority():
+        os.nice(NICE_FALLBACK)
     try:
+        if args.follow and args.export is None and not (args.path / SWEEP_FILE).is_file():
+            playback = PlaybackStyle()
+            wait_for_rows(args.path, playback.follow_poll_seconds, playback.appear_timeout_seconds)
+        from emorl.viewer.app import export_html, serve
+
         if args.export is not None:
             out = export_html(args.path, args.export, args.export_fps, args.export_max_frames)
             print(f"{PROG}: wrote {out} ({out.stat().st_size / BYTES_PER_MB:.1f} MB)")
             return
-        if args.follow and not (args.path / SWEEP_FILE).is_file():
-            playback = PlaybackStyle()
-            wait_for_rows(args.path, playback.follow_poll_seconds, playback.appear_timeout_seconds)
-        app = serve(args.path, host=args.host, port=args.port)
+        on_run_end = normal_priority if args.background else None
+        app = serve(args.path, host=args.host, port=args.port, on_run_end=on_run_end)
     except RunFolderError as error:
         raise SystemExit(f"{PROG}: {error}") from None
     except OSError as error:

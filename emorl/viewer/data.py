@@ -7,8 +7,6 @@ server starts: a broken folder must fail with one line, not with a half-working 
 from __future__ import annotations
 
 import dataclasses
-import time
-from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -18,10 +16,7 @@ import pyarrow as pa
 
 from emorl.experiments import records
 from emorl.experiments.records import RunFolderError
-
-MODEL_FILE = "model.xml"
-"""The run's own flattened MJCF (written by `emorl run`)."""
-SWEEP_FILE = "sweep.json"
+from emorl.viewer.live import MODEL_FILE, SWEEP_FILE
 
 REQUIRED_COLUMNS = (
     "step",
@@ -279,74 +274,3 @@ def first_replay(target: Target) -> tuple[Trial, Replay]:
                 raise
             first_error = first_error or error
     raise RunFolderError(f"no trial of sweep {target.path} can be shown yet ({first_error})")
-
-
-# --------------------------------------------------------------------------- live runs
-
-
-def _signature(folder: Path) -> tuple[Any, ...]:
-    """Cheap fingerprint of what a run has written: changes whenever new rows land."""
-    status = records.read_status(folder)
-    parts_dir = folder / records.PARTS_DIR
-    parts = sorted(p.name for p in parts_dir.iterdir()) if parts_dir.is_dir() else []
-    merged = folder / records.ROLLOUT_FILE
-    mtime = merged.stat().st_mtime_ns if merged.exists() else 0
-    return status["state"], status["rows"], tuple(parts), mtime
-
-
-class RunWatcher:
-    """Polls a run folder's status.json and rollout parts; the viewer only reads files."""
-
-    def __init__(self, folder: Path):
-        self.folder = Path(folder)
-        self._last: tuple[Any, ...] | None = None
-
-    def changed(self) -> bool:
-        """Whether the run wrote something since the last call (the first call: True)."""
-        try:
-            signature = _signature(self.folder)
-        except (RunFolderError, OSError):
-            return False  # mid-write or mid-merge: look again at the next poll
-        if signature == self._last:
-            return False
-        self._last = signature
-        return True
-
-
-def wait_for_rows(
-    folder: Path,
-    poll_seconds: float,
-    appear_timeout: float,
-    say: Callable[[str], None] = print,
-) -> None:
-    """Block until a run folder being written has a model and its first rollout rows.
-
-    Used by `--follow`, which `emorl run --view` starts before the run has written
-    anything. Returns at once for a folder that already has rows; raises if the folder
-    never appears or the run ends without rows.
-    """
-    folder = Path(folder)
-    started = time.monotonic()
-    said = False
-    while True:
-        if (folder / records.STATUS_FILE).is_file():
-            status = records.read_status(folder)
-            has_rows = (folder / records.ROLLOUT_FILE).exists() or any(
-                (folder / records.PARTS_DIR).glob("part-*.parquet")
-            )
-            if has_rows and (folder / MODEL_FILE).is_file():
-                return
-            if status["state"] != records.STATE_RUNNING:
-                raise RunFolderError(
-                    f"{folder}: the run is {status['state']} with no rollout rows"
-                    f" ({status.get('error') or 'no error recorded'}); nothing to show"
-                )
-        elif time.monotonic() - started > appear_timeout:
-            raise RunFolderError(
-                f"{folder} did not become a run folder within {appear_timeout:.0f} s;"
-                " check the path"
-            )
-        if not said:
-            say(f"emorl view: waiting for {folder} to write its first rows ...")
-            said = True
-        time.sleep(poll_seconds)

@@ -8,8 +8,6 @@ from pathlib import Path
 
 BACKGROUND_HOST = "127.0.0.1"
 BACKGROUND_PORT = 8080
-BACKGROUND_NICENESS = 10
-"""The viewer yields the CPU to the run it follows."""
 
 
 def viewer_command(
@@ -26,8 +24,7 @@ def viewer_command(
         host,
         "--port",
         str(port),
-        "--nice",
-        str(BACKGROUND_NICENESS),
+        "--background",
     ]
 
 
@@ -37,7 +34,8 @@ def launch_background(
     """Start `python -m emorl.viewer FOLDER --follow` and return at once.
 
     The viewer waits for the run's first rows, prints its URL, then follows the run by
-    reading its files only. It shares the terminal (and so Ctrl-C) with the caller and
-    keeps serving after the run ends; stop it with `.terminate()`.
+    reading its files only, at idle CPU priority until the run ends (`--background`).
+    It shares the terminal (and so Ctrl-C) with the caller and keeps serving after the
+    run ends; stop it with `.terminate()`.
     """
     return subprocess.Popen(viewer_command(Path(folder), host, port), stdin=subprocess.DEVNULL)

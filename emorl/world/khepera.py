@@ -230,9 +230,13 @@ class KheperaPhysics(mujoco.Physics):
     def pose(self) -> np.ndarray:
         """(3,) x, y (m) and heading (rad) of the robot in the world."""
         adr = self.layout.root_qpos
-        w, _, _, z = self.data.qpos[adr + 3 : adr + 7]
-        x, y = self.data.qpos[adr : adr + 2]
+        x, y, _, w, _, _, z = self.data.qpos[adr : adr + 7].tolist()
         return np.array([x, y, 2.0 * np.arctan2(z, w)])
+
+    def position(self) -> np.ndarray:
+        """(2,) x, y (m) of the robot in the world: `pose()` without the heading."""
+        adr = self.layout.root_qpos
+        return self.data.qpos[adr : adr + 2].copy()
 
     def height(self) -> float:
         """Height of the robot's frame above the floor (m); one wheel radius at rest."""
@@ -270,12 +274,16 @@ class KheperaPhysics(mujoco.Physics):
     def touching(self) -> np.ndarray:
         """Sorted ids of the walls and lamps the robot's body touches now."""
         lay = self.layout
-        n = self.data.ncon
+        data = self.data.ptr
+        n = data.ncon
         if n == 0:
             return np.empty(0, dtype=np.int64)
-        geom = self.data.contact.geom[:n]
+        geom = data.contact.geom[:n]
         chassis = lay.chassis_geom
-        hits = np.concatenate([geom[geom[:, 0] == chassis, 1], geom[geom[:, 1] == chassis, 0]])
+        on_chassis = geom == chassis
+        if not on_chassis.any():  # the usual case: only wheels and casters touch the floor
+            return np.empty(0, dtype=geom.dtype)
+        hits = np.concatenate([geom[on_chassis[:, 0], 1], geom[on_chassis[:, 1], 0]])
         return np.unique(hits[np.isin(hits, lay.obstacle_geoms)])
 
     def clearance(self, point: np.ndarray, directions: np.ndarray) -> np.ndarray:

@@ -19,6 +19,11 @@ from emorl.world.khepera import OCCLUDER_GROUPS, KheperaPhysics
 LightModelName = Literal["proxy", "khepera-simulator"]
 
 
+def _clip(values: np.ndarray, low: float, high: float) -> np.ndarray:
+    """np.clip for readings on every step: the same numbers, without its wrapper's cost."""
+    return np.minimum(np.maximum(values, low), high)
+
+
 class InfraRed:
     """Rangefinder distances -> Khepera IR counts (0..1023, more = nearer)."""
 
@@ -44,7 +49,7 @@ class InfraRed:
         low = counts < self.floor + 1.0
         floor_noise = rng.randint(0, int(self.floor) + 1, len(ranges))
         counts = np.where(low, floor_noise, np.rint(counts))
-        return np.clip(counts, 0.0, self.max_counts)
+        return _clip(counts, 0.0, self.max_counts)
 
 
 class Light:
@@ -76,40 +81,40 @@ class Light:
         self.lamp_geoms = physics.layout.lamp_geoms.tolist()
         self.intensity = physics.lamp_intensity()
         self.attenuation = physics.lamp_attenuation()
-
-    def _visible(self, start: np.ndarray, direction: np.ndarray, lamp_geom: int) -> bool:
-        """True when the first wall or lamp along the ray is the lamp itself."""
-        p = self.physics
-        mj.mj_ray(p.model.ptr, p.data.ptr, start, direction, self._group, 1, -1, self._geomid)
-        return int(self._geomid[0]) == lamp_geom
+        # The same, shaped to broadcast against (L, 8) arrays of lamps x sensors.
+        self._intensity = self.intensity[:, None]
+        self._attenuation = tuple(self.attenuation.T[:, :, None])
 
     def contributions(self, lit: np.ndarray) -> np.ndarray:
         """(L, 8) each lit lamp's share of each sensor's signal, before the table.
 
         In proxy mode this is irradiance; in khepera-simulator mode it is the
-        count drop the Khepera Simulator's formula subtracts from `dark`.
+        count drop the Khepera Simulator's formula subtracts from `dark`. All
+        lamps and sensors are computed at once; in proxy mode one `mj_ray` per
+        lit lamp and sensor facing it then says whether a wall or another lamp
+        is in the way.
         """
         p = self.physics
         positions, axes = p.sensor_frames()
-        lamps = p.lamp_positions()
-        out = np.zeros((self.n_lamps, len(positions)))
-        for lamp in np.flatnonzero(lit):
-            offset = lamps[lamp] - positions
-            distance = np.linalg.norm(offset, axis=1)
-            direction = offset / distance[:, None]
-            cosine = np.einsum("ij,ij->i", axes, direction)
-            if self.mode == "khepera-simulator":
-                seen = (distance < self.sim_range) & (cosine > self.sim_cos_limit)
-                theta = np.arccos(np.clip(cosine, -1.0, 1.0))
-                drop = np.cos(self.sim_factor * theta) * (self.sim_range - distance)
-                out[lamp] = np.where(seen, drop / self.sim_range * self.sim_depth, 0.0)
-                continue
-            a0, a1, a2 = self.attenuation[lamp]
-            geom = self.lamp_geoms[lamp]
-            irradiance = self.intensity[lamp] * cosine / (a0 + (a1 + a2 * distance) * distance)
-            for s in np.flatnonzero(cosine > 0.0):
-                if self._visible(positions[s], direction[s], geom):
-                    out[lamp, s] = irradiance[s]
+        offset = p.lamp_positions()[:, None, :] - positions  # (L, 8, 3) sensor -> lamp
+        distance = np.linalg.norm(offset, axis=2)
+        direction = offset / distance[:, :, None]
+        cosine = np.einsum("sj,lsj->ls", axes, direction)
+        if self.mode == "khepera-simulator":
+            seen = lit[:, None] & (distance < self.sim_range) & (cosine > self.sim_cos_limit)
+            theta = np.arccos(np.clip(cosine, -1.0, 1.0))
+            drop = np.cos(self.sim_factor * theta) * (self.sim_range - distance)
+            return np.where(seen, drop / self.sim_range * self.sim_depth, 0.0)
+        a0, a1, a2 = self._attenuation
+        irradiance = self._intensity * cosine / (a0 + (a1 + a2 * distance) * distance)
+        out = np.zeros_like(irradiance)
+        model, data, group, geomid = p.model.ptr, p.data.ptr, self._group, self._geomid
+        lamps, sensors = np.nonzero(lit[:, None] & (cosine > 0.0))
+        for lamp, s in zip(lamps.tolist(), sensors.tolist(), strict=True):
+            # Visible when the first wall or lamp along the ray is the lamp itself.
+            mj.mj_ray(model, data, positions[s], direction[lamp, s], group, 1, -1, geomid)
+            if geomid.item() == self.lamp_geoms[lamp]:
+                out[lamp, s] = irradiance[lamp, s]
         return out
 
     def counts(self, signal: np.ndarray) -> np.ndarray:
@@ -125,4 +130,4 @@ class Light:
     def read(self, signal: np.ndarray, rng: np.random.RandomState) -> np.ndarray:
         """Counts as the robot reads them, with multiplicative noise."""
         noisy = self.counts(signal) * (1.0 + rng.uniform(-self.noise, self.noise, len(signal)))
-        return np.clip(np.rint(noisy), self.bright, self.dark)
+        return _clip(np.rint(noisy), self.bright, self.dark)

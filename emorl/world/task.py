@@ -123,6 +123,8 @@ class Foraging(base.Task):
         self.odometry = np.zeros(3)
         self.command = np.zeros(2)
         self._touching = np.empty(0, dtype=np.int64)
+        self._lamp_geoms = physics.layout.lamp_geoms
+        self._ctrl_low, self._ctrl_high = physics.model.actuator_ctrlrange[:2].T.copy()
         self.place_at_random(physics)
         self._rear = physics.rear_sensors()
         self.sensor_angles = physics.sensor_angles()
@@ -137,62 +139,34 @@ class Foraging(base.Task):
 
     def before_step(self, action, physics: KheperaPhysics) -> None:
         action = np.asarray(action, dtype=np.float64).reshape(-1)
-        if action.shape != (2,) or not np.all(np.isfinite(action)):
+        if action.shape != (2,) or not np.isfinite(action).all():
             raise ValueError(f"action {action!r}: need two finite wheel commands (left, right)")
-        low, high = physics.model.actuator_ctrlrange[:2].T
-        self.command = np.clip(action, low, high)
+        # np.clip(action, low, high), without its Python wrapper's cost on every step.
+        self.command = np.minimum(np.maximum(action, self._ctrl_low), self._ctrl_high)
         physics.set_control(self.command)
 
     def after_step(self, physics: KheperaPhysics) -> None:
         cfg, food, dt = self.config, self.food, self.dt
         self._integrate_odometry(physics)
-
-        touching = physics.touching()
-        onsets = np.setdiff1d(touching, self._touching, assume_unique=True)
-        self._touching = touching
-        self.counters.collisions += len(onsets)
-        lamp_geoms = physics.layout.lamp_geoms
-        bumped = np.isin(lamp_geoms, onsets) & food.lit & (food.energy > 0.0)
-        food.window[bumped] = self._steps(cfg.release_window)
-        self.counters.bumps += int(bumped.sum())
-
+        onsets = self._contact_onsets(physics)
         contributions = self._light.contributions(food.lit)
-        releasing = food.window > 0
-        rear = self._light.level(self._light.counts(contributions[:, self._rear]))
-        rear_level = rear.max(axis=1) if rear.size else np.zeros(len(food.lit))
-        rate = np.where(releasing & (rear_level > cfg.eating_threshold), rear_level, 0.0)
-        rate *= cfg.eating_rate
-        eaten = np.minimum(rate * dt, food.energy)
-        eaten *= min(1.0, (1.0 - self.energy) / eaten.sum()) if eaten.sum() > 0 else 1.0
-        food.energy -= eaten
-        self.counters.eaten += float(eaten.sum())
+        eaten = self._eat(contributions)
 
-        usage = float(np.mean(np.abs(self.command))) / self.full_speed
+        left, right = self.command.tolist()
+        usage = (abs(left) + abs(right)) / 2.0 / self.full_speed  # mean |command| / full
         drain = (cfg.drain_idle + cfg.drain_speed * usage) * dt
-        self.energy = float(np.clip(self.energy + eaten.sum() - drain, 0.0, 1.0))
+        self.energy = float(min(1.0, max(0.0, self.energy + eaten - drain)))
 
-        # Clocks count whole control steps so that 4 s and 60 s are exact at any dt.
-        food.window = np.maximum(food.window - 1, 0)
-        refilling = food.refill > 0
-        food.refill[refilling] -= 1
-        relit = refilling & (food.refill == 0)
-        food.energy[relit] = cfg.lamp_capacity
-        food.lit[relit] = True
-        emptied = food.lit & (food.energy <= 0.0)
-        food.lit[emptied] = False
-        food.window[emptied] = 0
-        food.refill[emptied] = self._steps(cfg.refill_time)
-        moved = False
-
+        changed = self._tick_lamps()
         if self.energy <= 0.0:
             self.counters.deaths += 1
             self.energy = 1.0
             self.place_at_random(physics)
             self._touching = physics.touching()
-            moved = True
-        if moved or emptied.any() or relit.any():
+            changed = True
+        if changed:  # the robot moved or a lamp went dark or relit: the light changed
             contributions = self._light.contributions(food.lit)
-        self._sense(physics, contributions, bump=len(onsets) > 0, eating=float(eaten.sum()) / dt)
+        self._sense(physics, contributions, bump=len(onsets) > 0, eating=float(eaten) / dt)
 
     def get_observation(self, physics: KheperaPhysics) -> dict[str, np.ndarray]:
         return self._observation
@@ -212,12 +186,68 @@ class Foraging(base.Task):
     def _steps(self, seconds: float) -> int:
         return int(round(seconds / self.dt))
 
+    def _contact_onsets(self, physics: KheperaPhysics) -> np.ndarray:
+        """Walls and lamps touched now but not on the last step; a lit lamp bumped opens
+        its release window (if it still holds energy)."""
+        food = self.food
+        touching = physics.touching()
+        onsets = touching
+        if touching.size:  # most steps touch nothing, and then nothing starts
+            onsets = np.setdiff1d(touching, self._touching, assume_unique=True)
+        self._touching = touching
+        self.counters.collisions += len(onsets)
+        if onsets.size:
+            bumped = np.isin(self._lamp_geoms, onsets) & food.lit & (food.energy > 0.0)
+            food.window[bumped] = self._steps(self.config.release_window)
+            self.counters.bumps += int(bumped.sum())
+        return onsets
+
+    def _eat(self, contributions: np.ndarray) -> float:
+        """Energy eaten this step, taken from the releasing lamps that light the rear."""
+        cfg, food = self.config, self.food
+        releasing = food.window > 0
+        if not releasing.any():
+            return 0.0
+        rear = self._light.level(self._light.counts(contributions[:, self._rear]))
+        rear_level = rear.max(axis=1) if rear.size else np.zeros(len(food.lit))
+        rate = np.where(releasing & (rear_level > cfg.eating_threshold), rear_level, 0.0)
+        rate *= cfg.eating_rate
+        eaten = np.minimum(rate * self.dt, food.energy)
+        eaten *= min(1.0, (1.0 - self.energy) / eaten.sum()) if eaten.sum() > 0 else 1.0
+        food.energy -= eaten
+        self.counters.eaten += float(eaten.sum())
+        return eaten.sum()
+
+    def _tick_lamps(self) -> bool:
+        """Advance the lamps' clocks one step; True when a lamp went dark or relit.
+
+        Clocks count whole control steps so that 4 s and 60 s are exact at any dt.
+        """
+        cfg, food = self.config, self.food
+        if food.window.any():
+            food.window = np.maximum(food.window - 1, 0)
+        refilling = food.refill > 0
+        relit = False
+        if refilling.any():
+            food.refill[refilling] -= 1
+            done = refilling & (food.refill == 0)
+            food.energy[done] = cfg.lamp_capacity
+            food.lit[done] = True
+            relit = bool(done.any())
+        emptied = food.lit & (food.energy <= 0.0)
+        if not emptied.any():
+            return relit
+        food.lit[emptied] = False
+        food.window[emptied] = 0
+        food.refill[emptied] = self._steps(cfg.refill_time)
+        return True
+
     def _integrate_odometry(self, physics: KheperaPhysics) -> None:
         """Dead reckoning from the wheel encoders, as the robot itself could do."""
         lay = physics.layout
-        rim = physics.data.qvel[lay.wheel_qvel] * lay.wheel_radius
-        forward, turn = rim.mean(), (rim[1] - rim[0]) / lay.axle
-        x, y, heading = self.odometry
+        left, right = (physics.data.qvel[lay.wheel_qvel] * lay.wheel_radius).tolist()
+        forward, turn = (left + right) / 2.0, (right - left) / lay.axle
+        x, y, heading = self.odometry.tolist()
         self.odometry = np.array(
             [
                 x + forward * np.cos(heading) * self.dt,
@@ -232,10 +262,13 @@ class Foraging(base.Task):
         """Everything the robot can perceive after a step."""
         food = self.food
         signal = contributions.sum(axis=0)
-        x, y = physics.pose()[:2]
-        lamps = physics.lamp_positions()[:, :2]
-        distance = np.hypot(lamps[:, 0] - x, lamps[:, 1] - y)
-        odour = np.where(food.window > 0, 1.0 - distance / self.config.odour_radius, 0.0)
+        odour = 0.0  # no lamp releasing, no odour
+        if food.window.any():
+            x, y = physics.position()
+            lamps = physics.lamp_positions()[:, :2]
+            distance = np.hypot(lamps[:, 0] - x, lamps[:, 1] - y)
+            smell = np.where(food.window > 0, 1.0 - distance / self.config.odour_radius, 0.0)
+            odour = max(0.0, float(smell.max(initial=0.0)))
         self._observation = {
             "ir": self._ir.read(physics.ir_ranges(), self.random),
             "light": self._light.read(signal, self.random),
@@ -243,7 +276,7 @@ class Foraging(base.Task):
             "wheel_commands": self.command.copy(),
             "energy": np.array([self.energy]),
             "eating": np.array([eating]),
-            "odour": np.array([max(0.0, float(odour.max(initial=0.0)))]),
+            "odour": np.array([odour]),
             "bump": np.array([1.0 if bump else 0.0]),
             "contact_force": np.array([physics.bumper_force()]),
             "lamps_lit": food.lit.astype(np.float64),

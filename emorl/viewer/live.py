@@ -1,0 +1,120 @@
+"""Following a run in progress, by reading its files only (never slowing the run).
+
+Kept free of viser and MuJoCo imports: `--follow` waits here, cheaply, before the
+viewer loads anything heavy, and the wait happens while the run is busiest.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import time
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+from emorl.experiments import records
+from emorl.experiments.records import RunFolderError
+
+MODEL_FILE = "model.xml"
+"""The run's own flattened MJCF (written by `emorl run`)."""
+SWEEP_FILE = "sweep.json"
+_PRIORITY = 0
+"""sched_param priority: the only value SCHED_IDLE and SCHED_OTHER accept."""
+
+
+def _signature(folder: Path) -> tuple[Any, ...]:
+    """Cheap fingerprint of what a run has written: changes whenever new rows land."""
+    status = records.read_status(folder)
+    parts_dir = folder / records.PARTS_DIR
+    parts = sorted(p.name for p in parts_dir.iterdir()) if parts_dir.is_dir() else []
+    merged = folder / records.ROLLOUT_FILE
+    mtime = merged.stat().st_mtime_ns if merged.exists() else 0
+    return status["state"], status["rows"], tuple(parts), mtime
+
+
+class RunWatcher:
+    """Polls a run folder's status.json and rollout parts; the viewer only reads files."""
+
+    def __init__(self, folder: Path):
+        self.folder = Path(folder)
+        self._last: tuple[Any, ...] | None = None
+
+    def changed(self) -> bool:
+        """Whether the run wrote something since the last call (the first call: True)."""
+        try:
+            signature = _signature(self.folder)
+        except (RunFolderError, OSError):
+            return False  # mid-write or mid-merge: look again at the next poll
+        if signature == self._last:
+            return False
+        self._last = signature
+        return True
+
+
+def wait_for_rows(
+    folder: Path,
+    poll_seconds: float,
+    appear_timeout: float,
+    say: Callable[[str], None] = print,
+) -> None:
+    """Block until a run folder being written has a model and its first rollout rows.
+
+    Used by `--follow`, which `emorl run --view` starts before the run has written
+    anything. Returns at once for a folder that already has rows; raises if the folder
+    never appears or the run ends without rows.
+    """
+    folder = Path(folder)
+    started = time.monotonic()
+    said = False
+    while True:
+        if (folder / records.STATUS_FILE).is_file():
+            status = records.read_status(folder)
+            has_rows = (folder / records.ROLLOUT_FILE).exists() or any(
+                (folder / records.PARTS_DIR).glob("part-*.parquet")
+            )
+            if has_rows and (folder / MODEL_FILE).is_file():
+                return
+            if status["state"] != records.STATE_RUNNING:
+                raise RunFolderError(
+                    f"{folder}: the run is {status['state']} with no rollout rows"
+                    f" ({status.get('error') or 'no error recorded'}); nothing to show"
+                )
+        elif time.monotonic() - started > appear_timeout:
+            raise RunFolderError(
+                f"{folder} did not become a run folder within {appear_timeout:.0f} s;"
+                " check the path"
+            )
+        if not said:
+            say(f"emorl view: waiting for {folder} to write its first rows ...")
+            said = True
+        time.sleep(poll_seconds)
+
+
+def _all_threads() -> list[int]:
+    """This process's thread ids (Linux); scheduling policy is per thread."""
+    tasks = Path("/proc/self/task")
+    return [int(t.name) for t in tasks.iterdir()] if tasks.is_dir() else [0]
+
+
+def idle_priority() -> bool:
+    """Run only on CPU time nobody else wants (Linux SCHED_IDLE); False where unsupported.
+
+    Stronger than nice: a niced process still takes a share of a busy core, and a
+    run's loop is CPU-bound. Threads started later inherit the policy.
+    """
+    if not hasattr(os, "SCHED_IDLE"):
+        return False
+    for tid in _all_threads():
+        os.sched_setscheduler(tid, os.SCHED_IDLE, os.sched_param(_PRIORITY))
+    return True
+
+
+def normal_priority() -> None:
+    """Back to ordinary scheduling once the followed run has ended (allowed unprivileged)."""
+    if not hasattr(os, "SCHED_OTHER"):
+        return
+    for tid in _all_threads():
+        # A thread may end meanwhile; a policy someone else set may not be ours to undo.
+        with contextlib.suppress(PermissionError, ProcessLookupError):
+            os.sched_setscheduler(tid, os.SCHED_OTHER, os.sched_param(_PRIORITY))
