@@ -9,10 +9,12 @@ from __future__ import annotations
 
 from typing import Any
 
-PAPER_DURATION = 1800.0
-"""Simulated seconds per trial of the paper preset. The learner's curve of deaths per
-hour flattens after about 15 minutes (docs/experiments.md), so 30 minutes leaves a
-settled second half, which is what the report's claims are judged on."""
+PAPER_DURATION = 900.0
+"""Simulated seconds per trial of the paper preset: 15 minutes, what 120 trials allow on
+2 cores in about an hour. docs/experiments.md shows what the learning curves do in that
+time; the report judges the claims on the second half of each run."""
+PAPER_CURVE_WINDOW = 150.0
+"""Learning-curve window of the preset's trials: six points per trial."""
 
 _fixed = {"mind.controller.selection": "fixed"}
 
@@ -33,5 +35,8 @@ PAPER: dict[str, dict[str, Any]] = {
 """The conditions the six claims of SPEC section 6 need, and the baselines."""
 
 PRESETS: dict[str, dict[str, dict[str, Any]]] = {
-    "paper": {name: {"duration": PAPER_DURATION, **c} for name, c in PAPER.items()},
+    "paper": {
+        name: {"duration": PAPER_DURATION, "curve_window": PAPER_CURVE_WINDOW, **c}
+        for name, c in PAPER.items()
+    },
 }

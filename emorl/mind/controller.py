@@ -246,8 +246,13 @@ class Mind:
             if self.learner is not None:
                 if self.choice >= 0:
                     mean_reward = self.reward_sum / max(1, self.steps_in_choice)
-                    td_error = self.learner.update(
-                        self.start_state, self.choice, mean_reward, perceived
+                    td_error = self.learner.learn(
+                        self.start_state,
+                        self.choice,
+                        mean_reward,
+                        perceived,
+                        self.rng,
+                        self.steps_in_choice * self.dt,
                     )
                 self.q = self.learner.values(perceived)
                 choice = self.learner.select(self.q, self.rng)

@@ -49,11 +49,11 @@ class LearnerConfig:
     """Discount factor gamma in util(x, a) = R + gamma * max_b Q_b(y). Sourced: the paper sets
     it to the constant 0.9."""
 
-    temperature: float = 0.1
-    """Boltzmann-Gibbs temperature, in units of Q. Not given in the paper: with rewards in
-    [-1, 1] we expect differences between behaviours of tenths, and 0.1 turns a 0.1 lead into
-    e : 1 odds and a 0.5 lead into about 150 : 1. Since learning never stops and there is no
-    schedule, this keeps some exploration without drowning clear preferences."""
+    temperature: float = 0.3
+    """Boltzmann-Gibbs temperature, in units of Q. Not given in the paper. Q values reach a
+    few units (rewards in [-1, 1] summed with discount 0.9), and at 0.1 the learner settled
+    on one behaviour within minutes and stopped exploring (9-12 deaths an hour, worse than
+    random); 0.3 keeps a 0.3 lead at e : 1 odds, so it still tries the others."""
 
     updates_per_decision: int = 1
     """SGD steps taken on each experience (same target each step). One step per experience
@@ -63,6 +63,17 @@ class LearnerConfig:
     """Initial weights are uniform in +-init_scale / sqrt(fan_in) (torch's nn.Linear default
     at 1.0), so initial Q values are small and roughly equal and early selection is near
     uniform."""
+
+    replay_size: int = 2000
+    """Experiences kept for replay (the most recent ones). Lin (1992), whose Q-learning the
+    paper follows, replays past experiences: a robot makes only a few hundred decisions an
+    hour, far too few for a network to learn from each once. 0 turns replay off."""
+
+    replay_rate: float = 2.0
+    """Past experiences replayed per simulated second (one SGD step each, drawn uniformly
+    from the buffer with the run's rng). Tied to simulated time, not to decisions, so every
+    condition (a decision each step or every few seconds) gets the same replay and the
+    same compute: about 10 replays per behaviour-level decision."""
 
     torch_threads: int = 1
     """Threads torch may use (set once, process wide, when a learner is built). One thread
@@ -77,6 +88,9 @@ class LearnerConfig:
         _check_positive("temperature", self.temperature)
         _check_int("updates_per_decision", self.updates_per_decision, minimum=1)
         _check_positive("init_scale", self.init_scale)
+        _check_int("replay_size", self.replay_size, minimum=0)
+        if not (math.isfinite(self.replay_rate) and self.replay_rate >= 0.0):
+            raise ValueError(f"replay_rate must be a finite number >= 0, got {self.replay_rate!r}")
         _check_int("torch_threads", self.torch_threads, minimum=0)
 
 
@@ -133,6 +147,14 @@ class QLearner:
             [getattr(self, name)[a].detach().requires_grad_() for name in PARAM_NAMES]
             for a in range(n_actions)
         ]
+        # The replay buffer: a ring of the most recent experiences (x, action, reward, y).
+        size = cfg.replay_size
+        self._replay_x = np.zeros((size, n_inputs))
+        self._replay_y = np.zeros((size, n_inputs))
+        self._replay_a = np.zeros(size, dtype=np.int64)
+        self._replay_r = np.zeros(size)
+        self._replay_n = 0
+        self._replay_due = 0.0
 
     def _as_input(self, x: np.ndarray) -> torch.Tensor:
         """Convert one state vector to a torch tensor, refusing the wrong shape."""
@@ -157,6 +179,39 @@ class QLearner:
         cdf = np.cumsum(boltzmann_probabilities(q, self.cfg.temperature))
         index = int(np.searchsorted(cdf, rng.random() * cdf[-1], side="right"))
         return min(index, len(cdf) - 1)
+
+    def learn(
+        self,
+        x: np.ndarray,
+        action: int,
+        reward: float,
+        y: np.ndarray,
+        rng: np.random.Generator,
+        seconds: float,
+    ) -> float:
+        """Learn from a new experience that took `seconds`, then replay remembered ones.
+
+        Replays accrue at `replay_rate` per simulated second. Returns the new experience's
+        TD error before the update.
+        """
+        td_error = self.update(x, action, reward, y)
+        size = self.cfg.replay_size
+        if size == 0:
+            return td_error
+        slot = self._replay_n % size
+        self._replay_x[slot], self._replay_y[slot] = x, y
+        self._replay_a[slot], self._replay_r[slot] = action, reward
+        self._replay_n += 1
+        stored = min(self._replay_n, size)
+        self._replay_due += self.cfg.replay_rate * seconds
+        count = int(self._replay_due)
+        self._replay_due -= count
+        for i in rng.integers(stored, size=count):
+            self.update(
+                self._replay_x[i], int(self._replay_a[i]), float(self._replay_r[i]),
+                self._replay_y[i],
+            )  # fmt: skip
+        return td_error
 
     def update(self, x: np.ndarray, action: int, reward: float, y: np.ndarray) -> float:
         """One Q-learning backup on the experience (x, action, reward, y).
