@@ -31,13 +31,22 @@ def run_command(args: list[str]) -> None:
     if "-h" in args or "--help" in args:
         tyro.cli(RunConfig, args=["--help"], prog="emorl run")
     config = replace(RunConfig(), parse_cli(args, RunConfig, "run"))
-    view = None
+    viewers = []
+    on_start = None
     if config.view:
         from emorl.viewer import launch_background
 
-        view = launch_background
-    folder = run(config, on_start=view)
+        def on_start(folder: Path) -> None:
+            viewers.append(launch_background(folder))
+
+    folder = run(config, on_start=on_start)
     print(f"run folder: {folder}")
+    for viewer in viewers:  # the viewer outlives the run: keep serving until Ctrl-C
+        print("viewer still serving; Ctrl-C to stop")
+        try:
+            viewer.wait()
+        except KeyboardInterrupt:
+            viewer.terminate()
 
 
 def sweep_command(args: list[str]) -> None:

@@ -11,6 +11,7 @@ import subprocess
 import sys
 import threading
 import time
+from fnmatch import fnmatch
 from pathlib import Path
 
 import numpy as np
@@ -21,8 +22,8 @@ from PIL import Image
 from emorl.experiments import records
 from emorl.experiments.config import RunConfig, replace
 from emorl.experiments.records import RolloutWriter, RunFolderError, create_run_folder
-from emorl.experiments.run import run
-from emorl.viewer import launch_background
+from emorl.experiments.run import MODEL_FILE, run
+from emorl.viewer import launch_background, live
 from emorl.viewer.app import ViewerApp, ViewerStyle, export_html, serve
 from emorl.viewer.cli import main as cli_main
 from emorl.viewer.data import EVENT_KINDS, next_event, open_target
@@ -42,15 +43,23 @@ CHROMIUM_ARGS = [
 ]
 DOCS_SCREENSHOT = Path(__file__).resolve().parents[1] / "docs" / "figures" / "viewer.png"
 VIEWPORT = {"width": 1600, "height": 1000}
+"""The docs screenshot's size: room for both panels and the arena between them."""
+EXPORT_VIEWPORT = {"width": 800, "height": 600}
+"""Software WebGL is slow; the export check only needs the canvas to draw."""
+PLOT_TITLES = ("Emotion intensities", "Feeling vs sensation", "Hormones", "Energy", "Reward")
 RUN_SECONDS = 10.0
 """Long enough for seed 1's robot to leave its start and follow a wall."""
 SETTLE_S = 1.5
 """Wall time for the page to receive and draw a change (software WebGL is slow)."""
 LOAD_TIMEOUT_MS = 30_000
+SCENE_CANVAS = "canvas:not(.uplot canvas)"
+"""viser's 3D canvas; the plots are canvases too."""
 LIVE_CHUNK = 100
 LIVE_TIMEOUT_S = 10.0
 LIVE_POLL_S = 0.1
 POSE_ATOL = 1e-9
+MIN_SPREAD = 5.0
+"""Grey levels (0..255): a drawn arena has walls, floor grid and lamps; blank has ~0."""
 
 
 def _run(folder: Path, seed: int, **changes) -> Path:
@@ -78,10 +87,11 @@ def sweep(tmp_path_factory) -> Path:
     for condition, seed in trials:
         changes = {"mind.controller.selection": condition}
         _run(root / f"{condition}-{seed}", seed, **changes)
+    pending = [("random", 2)]  # listed but not written yet, as in a sweep in progress
     sweep = {
         "trials": [
             {"condition": c, "seed": s, "folder": f"{c}-{s}", "state": "finished"}
-            for c, s in trials
+            for c, s in trials + pending
         ]
     }
     (root / "sweep.json").write_text(json.dumps(sweep))
@@ -153,14 +163,32 @@ def _wait(condition, timeout: float = LIVE_TIMEOUT_S) -> bool:
 
 
 def _close_notifications(page) -> None:
-    """Software WebGL makes viser show a warning toast; it would cover the scene."""
-    for button in page.locator(".mantine-Notification-closeButton").all():
-        button.click()
+    """Software WebGL makes viser show a warning toast; it would cover the scene.
+
+    Clicked from JavaScript: Playwright's click waits for the toast's animation to end.
+    """
+    page.evaluate(
+        "document.querySelectorAll('.mantine-Notification-closeButton').forEach(b => b.click())"
+    )
 
 
-def _canvas_spread(png: bytes) -> float:
-    pixels = np.asarray(Image.open(io.BytesIO(png)).convert("L"), dtype=np.float64)
-    return float(pixels.std())
+def _wait_for_scene(page) -> None:
+    """Wait for the 3D canvas and for viser's fade-in (the canvas is near-transparent
+    until the environment map has loaded, which takes seconds in software WebGL)."""
+    page.wait_for_selector(SCENE_CANVAS, timeout=LOAD_TIMEOUT_MS)
+    page.wait_for_function(
+        "sel => getComputedStyle(document.querySelector(sel)).opacity === '1'",
+        arg=SCENE_CANVAS,
+        timeout=LOAD_TIMEOUT_MS,
+    )
+
+
+def _canvas_spread(page, png: bytes) -> float:
+    """Grey-level spread of the 3D canvas in a page screenshot: 0 for a blank canvas."""
+    box = page.locator(SCENE_CANVAS).first.bounding_box()
+    image = Image.open(io.BytesIO(png)).convert("L")
+    crop = image.crop((box["x"], box["y"], box["x"] + box["width"], box["y"] + box["height"]))
+    return float(np.asarray(crop, dtype=np.float64).std())
 
 
 # --------------------------------------------------------------------------- replay
@@ -245,8 +273,14 @@ def _bad_folders(run_folder: Path, tmp_path: Path) -> dict[str, Path]:
     bad_model = tmp_path / "bad-model"
     shutil.copytree(run_folder, bad_model)
     (bad_model / "model.xml").write_text("<mujoco><worldbody><geom type='nope'/></worldbody>")
+    no_sensor = tmp_path / "no-ir3"
+    shutil.copytree(run_folder, no_sensor)
+    xml = (no_sensor / "model.xml").read_text()
+    # Renamed everywhere (site and sensor), so the MJCF compiles but lacks the site.
+    (no_sensor / "model.xml").write_text(xml.replace('"ir3"', '"ir3_gone"'))
     return {
         "does not exist": tmp_path / "missing",
+        "has no site 'ir3'": no_sensor,
         "truncated or corrupt": _truncated_copy(run_folder, tmp_path),
         "neither a run folder": not_run,
         "not valid MJCF": bad_model,
@@ -277,6 +311,18 @@ def test_cli_module_prints_a_one_line_error(run_folder: Path, tmp_path: Path):
 
 
 # --------------------------------------------------------------------------- live runs
+
+
+def test_live_file_names_match_records():
+    """live.py repeats records' names to wait without numpy; they must not drift."""
+    assert (live.STATUS_FILE, live.ROLLOUT_FILE, live.PARTS_DIR, live.RUNNING) == (
+        records.STATUS_FILE,
+        records.ROLLOUT_FILE,
+        records.PARTS_DIR,
+        records.STATE_RUNNING,
+    )
+    assert fnmatch(records.PART_NAME.format(index=0), live.PART_GLOB)
+    assert live.MODEL_FILE == MODEL_FILE
 
 
 def test_live_run_is_followed_until_the_user_scrubs_back(run_folder: Path, tmp_path: Path):
@@ -331,7 +377,7 @@ def test_launch_background_serves_the_run(run_folder: Path):
 def test_sweep_switches_runs_without_restarting(sweep: Path):
     target = open_target(sweep)
     assert target.is_sweep and target.conditions == ["learned", "random"]
-    assert target.seeds("learned") == [1, 2]
+    assert target.seeds("learned") == [1, 2] and target.seeds("random") == [1, 2]
     viewer = serve(sweep, port=0)
     try:
         port = viewer.server.get_port()
@@ -345,6 +391,10 @@ def test_sweep_switches_runs_without_restarting(sweep: Path):
         np.testing.assert_allclose(_robot(viewer).position[:2], [x, y], atol=POSE_ATOL)
         viewer.select("learned", 2)
         assert viewer.replay.folder == sweep / "learned-2"
+        viewer.select("random", 2)  # not written yet: say so and keep showing learned-2
+        assert viewer.replay.folder == sweep / "learned-2"
+        assert "does not exist" in viewer._notice.content
+        assert (viewer._condition.value, viewer._seed.value) == ("learned", "2")
         assert viewer.server.get_port() == port
     finally:
         viewer.close()
@@ -357,10 +407,14 @@ def test_browser_shows_scene_plots_and_moves_the_robot(app: ViewerApp, browser, 
     page = browser.new_page(viewport=VIEWPORT)
     try:
         page.goto(app.url)
-        page.wait_for_selector("canvas", timeout=LOAD_TIMEOUT_MS)
-        for label in ("Timeline", "Play", "Emotion intensities", "Hormones", "Energy", "Q values"):
-            page.get_by_text(label).first.wait_for(timeout=LOAD_TIMEOUT_MS)
-        assert page.locator(".uplot canvas").count() >= 5, "the plots did not render"
+        _wait_for_scene(page)
+        labels = ["Timeline", "Play", "Next", *PLOT_TITLES]
+        page.wait_for_function(
+            "labels => labels.every(l => document.body.innerText.includes(l))",
+            arg=labels,
+            timeout=LOAD_TIMEOUT_MS,
+        )
+        assert page.locator(".uplot canvas").count() >= len(PLOT_TITLES), "plots did not render"
         _close_notifications(page)
         robot = _robot(app)
         app.set_frame(0)
@@ -375,7 +429,7 @@ def test_browser_shows_scene_plots_and_moves_the_robot(app: ViewerApp, browser, 
         assert np.linalg.norm(robot.position[:2] - start[:2]) > app.scene.style.trail_thickness
         last = page.screenshot(path=str(tmp_path / "viewer.png"))
         assert first != last, "the page did not change when the timeline moved"
-        assert _canvas_spread(last) > 0, "the page is blank"
+        assert _canvas_spread(page, last) > MIN_SPREAD, "the 3D view is blank"
         DOCS_SCREENSHOT.parent.mkdir(parents=True, exist_ok=True)
         shutil.copy(tmp_path / "viewer.png", DOCS_SCREENSHOT)
     finally:
@@ -386,7 +440,7 @@ def test_exported_html_plays_without_a_server(run_folder: Path, browser, tmp_pat
     out = export_html(run_folder, tmp_path / "replay.html")
     html = out.read_text()
     assert "__VISER_EMBED_DATA__" in html
-    page = browser.new_page(viewport=VIEWPORT)
+    page = browser.new_page(viewport=EXPORT_VIEWPORT)
     requests: list[str] = []
     failed: list[str] = []
     console: list[str] = []
@@ -395,12 +449,12 @@ def test_exported_html_plays_without_a_server(run_folder: Path, browser, tmp_pat
     page.on("console", lambda message: console.append(message.text))
     try:
         page.goto(out.as_uri())
-        canvas = page.wait_for_selector("canvas", timeout=LOAD_TIMEOUT_MS)
+        _wait_for_scene(page)
         assert _wait(lambda: any("Embedded data loaded" in m for m in console)), console
         _close_notifications(page)
         time.sleep(SETTLE_S)
-        assert _canvas_spread(canvas.screenshot()) > 0, "the exported scene did not render"
-        page.screenshot(path=str(tmp_path / "export.png"))
+        shot = page.screenshot(path=str(tmp_path / "export.png"))
+        assert _canvas_spread(page, shot) > MIN_SPREAD, "the exported scene did not render"
     finally:
         page.close()
     assert not failed, f"failed requests: {failed}"

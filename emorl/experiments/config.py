@@ -143,21 +143,6 @@ def replace(config: Any, changes: dict[str, Any]) -> Any:
     return dataclasses.replace(config, **updates)
 
 
-def from_dict(data: dict[str, Any], cls: type = RunConfig) -> Any:
-    """Rebuild a config from `to_dict` output (e.g. a run folder's config.json)."""
-    flat: dict[str, Any] = {}
-
-    def walk(d: dict[str, Any], prefix: str) -> None:
-        for key, value in d.items():
-            if isinstance(value, dict):
-                walk(value, f"{prefix}{key}.")
-            else:
-                flat[f"{prefix}{key}"] = value
-
-    walk(data, "")
-    return replace(cls(), flat)
-
-
 def parse_cli(args: list[str], cls: type = RunConfig, command: str = "run") -> dict[str, Any]:
     """Command-line options -> {dotted field: typed value}, refusing bad input in one line.
 

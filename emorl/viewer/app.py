@@ -31,18 +31,12 @@ from emorl.viewer.data import (
     next_event,
     open_target,
 )
+from emorl.viewer.defaults import DEFAULT_HOST, DEFAULT_PORT, EXPORT_FPS, EXPORT_MAX_FRAMES
 from emorl.viewer.live import RunWatcher
 from emorl.viewer.plots import PlotPanel, readout
-from emorl.viewer.scene import ReplayScene
+from emorl.viewer.scene import ReplayScene, check_model
 from emorl.viewer.style import PlaybackStyle, PlotStyle, SceneStyle
 
-DEFAULT_HOST = "127.0.0.1"
-"""Localhost unless told: a replay can show unpublished results."""
-DEFAULT_PORT = 8080
-EXPORT_FPS = 10.0
-"""Frames per simulated second in an exported HTML replay."""
-EXPORT_MAX_FRAMES = 3000
-"""Frames an export holds at most (fps is lowered beyond): keeps the file to a few MB."""
 EVENT_LABELS = {
     "decision": "decision",
     "death": "death",
@@ -103,13 +97,18 @@ class ViewerApp:
         self._stop = threading.Event()
         self._plots_dirty = True
         self._generation = 0
+        check_model(replay)
         self.server = _quiet_server(host, port)
-        self.server.scene.set_up_direction("+z")
-        self.server.gui.configure_theme(control_width="large", show_share_button=False)
-        self.scene = ReplayScene(self.server, replay, self.style.scene)
-        self._aim_camera()
-        self._build_gui()
-        self._show(self._start_frame(), user=False)
+        try:
+            self.server.scene.set_up_direction("+z")
+            self.server.gui.configure_theme(control_width="large", show_share_button=False)
+            self.scene = ReplayScene(self.server, replay, self.style.scene)
+            self._aim_camera()
+            self._build_gui()
+            self._show(self._start_frame(), user=False)
+        except BaseException:
+            self.server.stop()  # never leave a half-built viewer listening
+            raise
         self._threads = [threading.Thread(target=self._play_loop, daemon=True)]
         self._threads[0].start()
         self._start_follower()
@@ -160,8 +159,10 @@ class ViewerApp:
         trial = self.target.trial(condition, seed)
         try:
             replay = load_replay(trial.folder)
+            check_model(replay)
         except RunFolderError as error:
             self._note(str(error))
+            self._sync_picker()  # the pickers go back to the run still shown
             return
         with self._lock:
             self._generation += 1
@@ -176,10 +177,14 @@ class ViewerApp:
         self._start_follower()
 
     def close(self) -> None:
+        """Stop playback and following, then the server; closing twice does nothing."""
+        if self._stop.is_set():
+            return
         self._stop.set()
         for thread in self._threads:
             thread.join(timeout=self.style.playback.follow_poll_seconds * 2)
-        self.server.stop()
+        with contextlib.redirect_stdout(io.StringIO()):  # viser's "Server stopped"
+            self.server.stop()
 
     def wait(self) -> None:
         """Serve until interrupted (Ctrl-C)."""
@@ -288,6 +293,12 @@ class ViewerApp:
         def _(event: viser.GuiEvent) -> None:
             if event.client is not None:
                 self.select(self._condition.value, int(self._seed.value))
+
+    def _sync_picker(self) -> None:
+        if self.target.is_sweep:
+            self._seed.options = [str(s) for s in self.target.seeds(self.trial.condition)]
+            self._condition.value = self.trial.condition
+            self._seed.value = str(self.trial.seed)
 
     def _sync_run_widgets(self) -> None:
         """Widgets that depend on which run is shown and how far it got."""
@@ -457,6 +468,7 @@ def serve(
     """
     target = open_target(Path(path))
     trial, replay = first_replay(target)
+    check_model(replay)
     return ViewerApp(target, trial, replay, host, port, style, on_run_end)
 
 
@@ -489,6 +501,7 @@ def export_html(
         raise RunFolderError(f"{out.parent} does not exist; create it or pick another --export")
     target = open_target(Path(path))
     _, replay = first_replay(target)
+    check_model(replay)
     server = _quiet_server(DEFAULT_HOST, 0)
     try:
         server.scene.set_up_direction("+z")

@@ -6,7 +6,7 @@ import argparse
 import os
 from pathlib import Path
 
-from emorl.experiments.records import RunFolderError
+from emorl.viewer.defaults import DEFAULT_HOST, DEFAULT_PORT, EXPORT_FPS, EXPORT_MAX_FRAMES
 
 PROG = "emorl view"
 BYTES_PER_MB = 1e6
@@ -15,8 +15,6 @@ NICE_FALLBACK = 19
 
 
 def parser() -> argparse.ArgumentParser:
-    from emorl.viewer.app import DEFAULT_HOST, DEFAULT_PORT, EXPORT_FPS, EXPORT_MAX_FRAMES
-
     p = argparse.ArgumentParser(
         prog=PROG,
         description="Replay a run folder or browse a sweep folder in a web viewer (viser).",
@@ -78,9 +76,7 @@ def main(argv: list[str]) -> None:
             return
         on_run_end = normal_priority if args.background else None
         app = serve(args.path, host=args.host, port=args.port, on_run_end=on_run_end)
-    except RunFolderError as error:
-        raise SystemExit(f"{PROG}: {error}") from None
-    except OSError as error:
+    except (ValueError, OSError) as error:  # bad input; RunFolderError is a ValueError
         raise SystemExit(f"{PROG}: {' '.join(str(error).split())}") from None
     except KeyboardInterrupt:
         return

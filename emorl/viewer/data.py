@@ -40,6 +40,8 @@ EVENT_KINDS = ("decision", "death", "collision", "emotion")
 """What the timeline can jump to: a learning decision, a death (deaths increments), a
 collision onset (bump) and a change of the dominant emotion."""
 
+TASK_NUMBERS = ("control_timestep", "odour_radius")
+"""Config fields the replay needs: seconds per row and the odour disc's radius (m)."""
 _MAX_NAMES_SHOWN = 5
 
 
@@ -73,10 +75,8 @@ class Replay:
 
     @property
     def dt(self) -> float:
-        """Seconds per control step, from the config (the rollout may hold one row)."""
-        return float(self.config.get("task", {}).get("control_timestep", 0.0)) or float(
-            np.median(np.diff(self.time)) if self.n > 1 else 1.0
-        )
+        """Seconds per control step (task.control_timestep, checked by load_replay)."""
+        return float(self.config["task"]["control_timestep"])
 
     @property
     def running(self) -> bool:
@@ -111,6 +111,16 @@ def _events(columns: dict[str, np.ndarray], dominant: np.ndarray) -> dict[str, n
     }
 
 
+def _task_number(config: dict[str, Any], name: str, path: Path) -> float:
+    task = config.get("task")
+    value = task.get(name) if isinstance(task, dict) else None
+    if isinstance(value, bool) or not isinstance(value, int | float) or not value > 0:
+        raise RunFolderError(
+            f"{path}: task.{name} is {value!r}, not a positive number; restore the file or re-run"
+        )
+    return float(value)
+
+
 def load_model(folder: Path) -> tuple[mujoco.MjModel, str]:
     """Compile the run's own MJCF; a missing or malformed file is a one-line error."""
     path = Path(folder) / MODEL_FILE
@@ -135,9 +145,13 @@ def load_replay(folder: Path, model: tuple[mujoco.MjModel, str] | None = None) -
     folder = Path(folder)
     status = records.read_status(folder)
     config = records.read_json(folder / records.CONFIG_FILE)
+    for name in TASK_NUMBERS:
+        _task_number(config, name, folder / records.CONFIG_FILE)
     mj_model, xml = model if model is not None else load_model(folder)
     table = records.load_rollout(folder)
-    where = folder / (records.ROLLOUT_FILE if status["state"] == "finished" else records.PARTS_DIR)
+    where = folder / (
+        records.ROLLOUT_FILE if status["state"] == records.STATE_FINISHED else records.PARTS_DIR
+    )
     if table.num_rows == 0:
         raise RunFolderError(f"{where} has no rows; wait for the run or re-run it")
     missing = _missing_columns(table)

@@ -6,13 +6,10 @@ import subprocess
 import sys
 from pathlib import Path
 
-BACKGROUND_HOST = "127.0.0.1"
-BACKGROUND_PORT = 8080
+from emorl.viewer.defaults import DEFAULT_HOST, DEFAULT_PORT
 
 
-def viewer_command(
-    folder: Path, host: str = BACKGROUND_HOST, port: int = BACKGROUND_PORT
-) -> list[str]:
+def viewer_command(folder: Path, host: str = DEFAULT_HOST, port: int = DEFAULT_PORT) -> list[str]:
     """The command line `launch_background` runs."""
     return [
         sys.executable,
@@ -29,7 +26,7 @@ def viewer_command(
 
 
 def launch_background(
-    folder: Path, host: str = BACKGROUND_HOST, port: int = BACKGROUND_PORT
+    folder: Path, host: str = DEFAULT_HOST, port: int = DEFAULT_PORT
 ) -> subprocess.Popen:
     """Start `python -m emorl.viewer FOLDER --follow` and return at once.
 

@@ -1,30 +1,44 @@
 """Following a run in progress, by reading its files only (never slowing the run).
 
-Kept free of viser and MuJoCo imports: `--follow` waits here, cheaply, before the
-viewer loads anything heavy, and the wait happens while the run is busiest.
+Imports only the standard library: `--follow` waits here for the run's first rows
+before the viewer loads numpy, pyarrow, viser or MuJoCo, because the wait overlaps
+the run's busiest time and on a small machine every CPU-second counts against it.
 """
 
 from __future__ import annotations
 
 import contextlib
+import json
 import os
 import time
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-from emorl.experiments import records
-from emorl.experiments.records import RunFolderError
-
 MODEL_FILE = "model.xml"
 """The run's own flattened MJCF (written by `emorl run`)."""
 SWEEP_FILE = "sweep.json"
+STATUS_FILE = "status.json"
+ROLLOUT_FILE = "rollout.parquet"
+PARTS_DIR = "rollout"
+PART_GLOB = "part-*.parquet"
+RUNNING = "running"
+"""emorl.experiments.records' names, repeated so that waiting needs no numpy (the
+viewer tests check that they agree)."""
 _PRIORITY = 0
 """sched_param priority: the only value SCHED_IDLE and SCHED_OTHER accept."""
 
 
+def _fail(message: str) -> None:
+    from emorl.experiments.records import RunFolderError
+
+    raise RunFolderError(message)
+
+
 def _signature(folder: Path) -> tuple[Any, ...]:
     """Cheap fingerprint of what a run has written: changes whenever new rows land."""
+    from emorl.experiments import records
+
     status = records.read_status(folder)
     parts_dir = folder / records.PARTS_DIR
     parts = sorted(p.name for p in parts_dir.iterdir()) if parts_dir.is_dir() else []
@@ -44,12 +58,21 @@ class RunWatcher:
         """Whether the run wrote something since the last call (the first call: True)."""
         try:
             signature = _signature(self.folder)
-        except (RunFolderError, OSError):
+        except (ValueError, OSError):  # RunFolderError is a ValueError
             return False  # mid-write or mid-merge: look again at the next poll
         if signature == self._last:
             return False
         self._last = signature
         return True
+
+
+def _peek_status(path: Path) -> dict[str, Any] | None:
+    """status.json as a dict, or None while it is missing or unreadable."""
+    try:
+        status = json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        return None
+    return status if isinstance(status, dict) else None
 
 
 def wait_for_rows(
@@ -68,20 +91,18 @@ def wait_for_rows(
     started = time.monotonic()
     said = False
     while True:
-        if (folder / records.STATUS_FILE).is_file():
-            status = records.read_status(folder)
-            has_rows = (folder / records.ROLLOUT_FILE).exists() or any(
-                (folder / records.PARTS_DIR).glob("part-*.parquet")
-            )
+        status = _peek_status(folder / STATUS_FILE)
+        if status is not None:
+            has_rows = (folder / ROLLOUT_FILE).exists() or any((folder / PARTS_DIR).glob(PART_GLOB))
             if has_rows and (folder / MODEL_FILE).is_file():
-                return
-            if status["state"] != records.STATE_RUNNING:
-                raise RunFolderError(
-                    f"{folder}: the run is {status['state']} with no rollout rows"
+                return  # the viewer checks every file properly when it loads them
+            if status.get("state") != RUNNING:
+                _fail(
+                    f"{folder}: the run is {status.get('state')} with no rollout rows"
                     f" ({status.get('error') or 'no error recorded'}); nothing to show"
                 )
         elif time.monotonic() - started > appear_timeout:
-            raise RunFolderError(
+            _fail(
                 f"{folder} did not become a run folder within {appear_timeout:.0f} s;"
                 " check the path"
             )

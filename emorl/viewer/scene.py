@@ -11,13 +11,14 @@ re-simulated; every frame is set from one rollout row.
 from __future__ import annotations
 
 import dataclasses
+from typing import TypeVar
 
 import mujoco
 import numpy as np
 import trimesh
 import viser
 import viser.transforms as vtf
-from mjviser.conversions import get_body_name, is_fixed_body, merge_geoms
+from mjviser.conversions import create_primitive_mesh, get_body_name, is_fixed_body, merge_geoms
 
 from emorl.experiments.records import RunFolderError
 from emorl.viewer.data import MODEL_FILE, Replay
@@ -32,6 +33,7 @@ IR_SITE_NAME = "ir{index}"
 IR_TABLE_DISTANCE = "ir_table_distance"
 IR_TABLE_COUNTS = "ir_table_counts"
 _RGB_MAX = 255.0
+_Node = TypeVar("_Node", bound=viser.SceneNodeHandle)
 
 
 def heading_wxyz(heading: float | np.ndarray) -> np.ndarray:
@@ -65,7 +67,7 @@ def _recoloured(mesh: trimesh.Trimesh, rgb: tuple[int, int, int]) -> trimesh.Tri
     return mesh
 
 
-def _floor_rgb(model: mujoco.MjModel, geom: int) -> tuple[int, int, int]:
+def _floor_rgb(model: mujoco.MjModel, geom: int | np.integer) -> tuple[int, int, int]:
     """The plane's colour: its texture's mean if it has one (a checker), else its rgba."""
     matid = int(model.geom_matid[geom])
     rgba = model.mat_rgba[matid] if matid >= 0 else model.geom_rgba[geom]
@@ -86,6 +88,66 @@ def ir_colours(counts: np.ndarray, full: float, stops: tuple[Rgb, ...]) -> np.nd
     table = np.asarray(stops, dtype=np.float64)
     channels = [np.interp(value, levels, table[:, c]) for c in range(3)]
     return np.stack(channels, axis=-1).astype(np.uint8)
+
+
+def free_body(model: mujoco.MjModel) -> int:
+    """The robot: the body with the model's free joint."""
+    free = np.flatnonzero(model.jnt_type == mujoco.mjtJoint.mjJNT_FREE)
+    if len(free) == 0:
+        raise RunFolderError(f"{MODEL_FILE} has no free-jointed body to replay as the robot")
+    return int(model.jnt_bodyid[free[0]])
+
+
+def visible_geoms(model: mujoco.MjModel, bodies: set[int]) -> dict[int, list[int]]:
+    """Drawn geoms per body: visible groups, not transparent, not planes (drawn apart)."""
+    out: dict[int, list[int]] = {}
+    for geom in range(model.ngeom):
+        body = int(model.geom_bodyid[geom])
+        visible = (
+            int(model.geom_group[geom]) in VISIBLE_GROUPS
+            and model.geom_rgba[geom, 3] > 0
+            and model.geom_type[geom] != mujoco.mjtGeom.mjGEOM_PLANE
+        )
+        if body in bodies and visible:
+            out.setdefault(body, []).append(geom)
+    return out
+
+
+def lamp_bodies(model: mujoco.MjModel, count: int) -> list[int]:
+    """Bodies lamp0 .. lamp{count-1}, each with something to draw."""
+    bodies = [
+        _name_id(model, mujoco.mjtObj.mjOBJ_BODY, LAMP_NAME.format(index=i), "a lamp")
+        for i in range(count)
+    ]
+    drawn = visible_geoms(model, set(bodies))
+    for body in bodies:
+        if body not in drawn:
+            name = get_body_name(model, body)
+            raise RunFolderError(f"{MODEL_FILE}: lamp body {name!r} has no visible geom")
+    return bodies
+
+
+def ir_sites(model: mujoco.MjModel, count: int) -> list[int]:
+    """Sites ir0 .. ir{count-1}, which must all sit on one body of the robot."""
+    sites = [
+        _name_id(model, mujoco.mjtObj.mjOBJ_SITE, IR_SITE_NAME.format(index=k), "an IR sensor")
+        for k in range(count)
+    ]
+    bodies = {int(model.site_bodyid[site]) for site in sites}
+    robot = free_body(model)
+    if len(bodies) != 1 or model.body_rootid[bodies.pop()] != model.body_rootid[robot]:
+        raise RunFolderError(f"{MODEL_FILE}: the IR sites must all sit on one robot body")
+    return sites
+
+
+def check_model(replay: Replay) -> None:
+    """Everything the scene takes from the MJCF, checked before any server starts."""
+    model = replay.model
+    free_body(model)
+    lamp_bodies(model, replay.lamp_lit.shape[1])
+    ir_sites(model, replay.ir.shape[1])
+    _numeric(model, IR_TABLE_DISTANCE)
+    _numeric(model, IR_TABLE_COUNTS)
 
 
 @dataclasses.dataclass
@@ -111,7 +173,7 @@ class ReplayScene:
         self.trail_seconds = self.style.trail_seconds
         self.data = mujoco.MjData(self.model)
         mujoco.mj_kinematics(self.model, self.data)
-        self.robot_body = self._free_body()
+        self.robot_body = free_body(self.model)
         self.robot_z = float(self.model.body_pos[self.robot_body][2])
         self.arena_half = self._arena_half_width()
         self._nodes: list[viser.SceneNodeHandle] = []
@@ -142,65 +204,53 @@ class ReplayScene:
 
     # ---------------------------------------------------------------- building
 
-    def _track(self, handle):
+    def _track(self, handle: _Node) -> _Node:
+        """Remember a node so `remove` can take the whole scene down."""
         self._nodes.append(handle)
         return handle
-
-    def _free_body(self) -> int:
-        free = np.flatnonzero(self.model.jnt_type == mujoco.mjtJoint.mjJNT_FREE)
-        if len(free) == 0:
-            raise RunFolderError(f"{MODEL_FILE} has no free-jointed body to replay as the robot")
-        return int(self.model.jnt_bodyid[free[0]])
 
     def _arena_half_width(self) -> float:
         planes = np.flatnonzero(self.model.geom_type == mujoco.mjtGeom.mjGEOM_PLANE)
         sizes = [float(self.model.geom_size[g][:2].max()) for g in planes]
         return max(sizes) if sizes and max(sizes) > 0 else float(self.model.stat.extent)
 
-    def _lamp_bodies(self) -> list[int]:
-        lamps = self.replay.lamp_lit.shape[1]
-        return [
-            _name_id(self.model, mujoco.mjtObj.mjOBJ_BODY, LAMP_NAME.format(index=i), "a lamp")
-            for i in range(lamps)
-        ]
-
-    def _geoms_by_body(self, bodies: set[int]) -> dict[int, list[int]]:
-        out: dict[int, list[int]] = {}
-        for geom in range(self.model.ngeom):
-            body = int(self.model.geom_bodyid[geom])
-            visible = (
-                int(self.model.geom_group[geom]) in VISIBLE_GROUPS
-                and self.model.geom_rgba[geom, 3] > 0
-                and self.model.geom_type[geom] != mujoco.mjtGeom.mjGEOM_PLANE
-            )
-            if body in bodies and visible:
-                out.setdefault(body, []).append(geom)
-        return out
-
     def _add_static(self) -> None:
-        """Floor as a grid (a plane has no mesh), walls and other fixed geometry as meshes."""
+        """Floor planes, walls and other fixed geometry.
+
+        A plane becomes mjviser's thin box, opaque in the texture's mean colour, with a
+        grid of lines just above it: an opaque floor is drawn before the translucent
+        odour discs, so they blend over it instead of hiding it.
+        """
         style, model, scene = self.style, self.model, self.server.scene
         for geom in np.flatnonzero(model.geom_type == mujoco.mjtGeom.mjGEOM_PLANE):
             half = model.geom_size[geom][:2]
             half = np.where(half > 0, half, self.arena_half)
+            rotation = self.data.geom_xmat[geom].reshape(3, 3)
+            wxyz = vtf.SO3.from_matrix(rotation).wxyz
+            floor = _recoloured(create_primitive_mesh(model, int(geom)), _floor_rgb(model, geom))
+            self._track(
+                scene.add_mesh_trimesh(
+                    f"/arena/floor{geom}", floor, position=self.data.geom_xpos[geom], wxyz=wxyz
+                )
+            )
             self._track(
                 scene.add_grid(
-                    f"/arena/floor{geom}",
+                    f"/arena/floor{geom}_grid",
                     width=2 * float(half[0]),
                     height=2 * float(half[1]),
                     cell_size=style.floor_cell,
                     section_size=style.floor_cell,
                     cell_color=style.floor_line_rgb,
                     section_color=style.floor_line_rgb,
-                    plane_color=_floor_rgb(model, int(geom)),
-                    plane_opacity=1.0,
-                    position=self.data.geom_xpos[geom],
-                    wxyz=vtf.SO3.from_matrix(self.data.geom_xmat[geom].reshape(3, 3)).wxyz,
+                    plane_opacity=0.0,
+                    shadow_opacity=0.0,
+                    position=self.data.geom_xpos[geom] + style.floor_line_lift * rotation[:, 2],
+                    wxyz=wxyz,
                 )
             )
-        lamps = set(self._lamp_bodies())
+        lamps = set(lamp_bodies(model, self.replay.lamp_lit.shape[1]))
         fixed = {b for b in range(model.nbody) if is_fixed_body(model, b) and b not in lamps}
-        for body, geoms in self._geoms_by_body(fixed).items():
+        for body, geoms in visible_geoms(model, fixed).items():
             self._track(
                 scene.add_mesh_trimesh(
                     f"/arena/{get_body_name(model, body)}",
@@ -233,7 +283,7 @@ class ReplayScene:
                     wxyz=(1.0, 0.0, 0.0, 0.0) if root else model.body_quat[body],
                 )
             )
-        for body, geoms in self._geoms_by_body(set(self.body_paths)).items():
+        for body, geoms in visible_geoms(model, set(self.body_paths)).items():
             self._track(
                 scene.add_mesh_trimesh(f"{self.body_paths[body]}/geoms", merge_geoms(model, geoms))
             )
@@ -273,19 +323,20 @@ class ReplayScene:
         """Each lamp twice, lit (model colours, glow) and dark, toggled by the recorded state."""
         style, model, scene = self.style, self.model, self.server.scene
         self.lamp_lit_nodes, self.lamp_dark_nodes, self.odour_nodes = [], [], []
-        odour_radius = float(self.replay.config.get("task", {}).get("odour_radius", 0.0))
-        geoms = self._geoms_by_body(set(self._lamp_bodies()))
-        for i, body in enumerate(self._lamp_bodies()):
+        odour_radius = float(self.replay.config["task"]["odour_radius"])
+        bodies = lamp_bodies(model, self.replay.lamp_lit.shape[1])
+        geoms = visible_geoms(model, set(bodies))
+        for i, body in enumerate(bodies):
             path = f"/lamps/{get_body_name(model, body)}"
             self._track(
                 scene.add_frame(
                     path, show_axes=False, position=self.data.xpos[body], wxyz=self.data.xquat[body]
                 )
             )
-            mesh = merge_geoms(model, geoms.get(body, []))
+            mesh = merge_geoms(model, geoms[body])
             lit = self._track(scene.add_frame(f"{path}/lit", show_axes=False))
             self._track(scene.add_mesh_trimesh(f"{path}/lit/mesh", mesh))
-            radius = float(np.linalg.norm(mesh.extents[:2])) / 2.0
+            radius = float(mesh.extents[:2].max()) / 2.0
             self._track(
                 scene.add_icosphere(
                     f"{path}/lit/halo",
@@ -305,7 +356,7 @@ class ReplayScene:
             odour = self._track(
                 scene.add_cylinder(
                     f"/odour/lamp{i}",
-                    radius=max(odour_radius, style.odour_thickness),
+                    radius=odour_radius,
                     height=style.odour_thickness,
                     color=style.odour_rgb,
                     opacity=style.odour_opacity,
@@ -325,13 +376,7 @@ class ReplayScene:
         distances = _numeric(model, IR_TABLE_DISTANCE)
         self.ir_range = float(distances[-1])
         self.ir_full = float(_numeric(model, IR_TABLE_COUNTS).max())
-        sites = [
-            _name_id(model, mujoco.mjtObj.mjOBJ_SITE, IR_SITE_NAME.format(index=k), "an IR sensor")
-            for k in range(self.replay.ir.shape[1])
-        ]
-        bodies = {int(model.site_bodyid[s]) for s in sites}
-        if len(bodies) != 1 or bodies.pop() not in self.body_paths:
-            raise RunFolderError(f"{MODEL_FILE}: the IR sites must all sit on one robot body")
+        sites = ir_sites(model, self.replay.ir.shape[1])
         body = int(model.site_bodyid[sites[0]])
         starts = model.site_pos[sites]
         axes = np.array([vtf.SO3(model.site_quat[s]).as_matrix()[:, 2] for s in sites])

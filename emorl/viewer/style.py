@@ -56,14 +56,17 @@ class SceneStyle:
     halo_scale: float = 1.8
     """Glow sphere around a lit lamp, in lamp radii."""
     halo_opacity: float = 0.25
-    odour_rgb: Rgb = (120, 200, 90)
+    odour_rgb: Rgb = (80, 200, 60)
     """The odour disc of a releasing lamp."""
-    odour_opacity: float = 0.18
+    odour_opacity: float = 0.3
     odour_thickness: float = 0.001
     """Disc height (m); drawn just above the floor so it never hides the robot."""
     floor_cell: float = 0.1
     """Floor grid cell (m): 10 cm squares give the eye a scale."""
-    floor_line_rgb: Rgb = (110, 110, 115)
+    floor_line_rgb: Rgb = (60, 60, 66)
+    floor_line_lift: float = 0.0007
+    """Grid lines sit this far (m) above the plane, 0.2 mm above the top of mjviser's
+    1-mm floor box: close enough to look painted on, far enough not to flicker."""
     trail_seconds: float = 60.0
     """How much of the past the trail shows by default (adjustable in the GUI)."""
     trail_max_points: int = 600
