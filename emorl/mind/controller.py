@@ -157,7 +157,6 @@ class Mind:
             ranges.light_dark,
             ranges.light_bright,
         )
-        self.full_speed = ranges.full_speed
         self.actions = np.array(c.actions, dtype=np.float64) * ranges.full_speed
         self.choices = BEHAVIOURS if c.control == "behaviours" else tuple(
             f"action{i}" for i in range(len(c.actions))
@@ -182,7 +181,6 @@ class Mind:
         self.steps_in_choice = 0
         self.reward_sum = 0.0
         self.q = np.full(len(self.choices), np.nan)
-        self.decisions = 0
 
     def sensation_reward(self, s: np.ndarray) -> float:
         """A monolithic reward from the raw sensations, clipped to [-1, 1]."""
@@ -264,7 +262,6 @@ class Mind:
             choice = self.choice
 
         if decision:
-            self.decisions += 1
             if choice != self.choice:
                 self.sensations.reset_restlessness()
             self.choice = choice

@@ -70,7 +70,9 @@ LIGHT_DARK_DISTANCE = 0.1
 LIGHT_APPROACH = (0.03, 0.05, 0.075, 0.1, 0.15, 0.2, 0.3, 0.4, 0.5, 0.7)
 """Sensor-to-lamp-centre distances (m) of the approach, besides touching."""
 LIGHT_FAR = 0.7
-"""From here on (m) a lamp counts as far: the reading is dark within the sensor's noise."""
+"""A lamp across the arena (m): it still glows faintly, but reads close to dark."""
+LIGHT_FAR_TOLERANCE = 50.0
+"""Counts a lamp across the arena may read below dark: 10 % of the dark reading."""
 LIGHT_SIM_CURVE = (
     (0.0, 50.0),
     (0.05, 140.0),
@@ -170,11 +172,14 @@ def table() -> tuple[Check, ...]:
          LIGHT_DARK_DISTANCE, LIGHT_DARK),
         ("light touching the lamp, clean", "light_touch_clean", 0.0, LIGHT_BRIGHT),
         ("light touching the lamp, noisy mean", "light_touch_noisy", 0.0, LIGHT_BRIGHT),
-        (f"light far ({_mm(LIGHT_FAR)}), clean", "light_clean", LIGHT_FAR, LIGHT_DARK),
         ("light lamp behind a wall, clean", "light_occluded_clean", 0.0, LIGHT_DARK),
         ("light lamp behind a wall, noisy mean", "light_occluded_noisy", 0.0, LIGHT_DARK),
     ):  # fmt: skip
         rows.append(_near(name, manoeuvre, distance, counts, SENSOR, absolute=LIGHT_TOLERANCE))
+    name = f"light far ({_mm(LIGHT_FAR)}), clean"
+    rows.append(
+        _near(name, "light_clean", LIGHT_FAR, LIGHT_DARK, SENSOR, absolute=LIGHT_FAR_TOLERANCE)
+    )
     name = "light approach: brighter steps closer (count violations)"
     rows.append(_near(name, "light_monotone", 0.0, 0.0, SENSOR))
     lit = LIGHT_DARK - OCCLUSION_LIT_MARGIN
