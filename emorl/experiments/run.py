@@ -81,6 +81,17 @@ def metadata(config: RunConfig, physics) -> dict[str, Any]:
     }
 
 
+def _columns(keys: tuple[str, ...], values: np.ndarray):
+    """(column, value) pairs of a vector, one column per element.
+
+    A float64 vector goes through `tolist()`: Python floats are the same numbers and
+    make the same float64 columns as numpy scalars, and are several times faster to make.
+    """
+    if values.dtype == np.float64:
+        values = values.tolist()
+    return zip(keys, values, strict=True)
+
+
 class Recorder:
     """Turns one control step into one rollout row (named, flat columns)."""
 
@@ -88,6 +99,12 @@ class Recorder:
         self.choices = mind.choices
         self.emotion_names = (*EMOTIONS, NEUTRAL_NAME)
         self.n_lamps = len(task.food.lit)
+        # Column names of the mind's vectors, made once instead of on every row.
+        self._sensation_keys = tuple(f"sensation_{name}" for name in SENSATIONS)
+        self._feeling_keys = tuple(f"feeling_{name}" for name in SENSATIONS)
+        self._hormone_keys = tuple(f"hormone_{name}" for name in SENSATIONS)
+        self._emotion_keys = tuple(f"emotion_{name}" for name in EMOTIONS)
+        self._q_keys = tuple(f"q_{name}" for name in self.choices)
 
     def row(self, step: int, time_s: float, env, obs, command, m: MindStep) -> dict[str, Any]:
         physics, task = env.physics, env.task
@@ -115,22 +132,16 @@ class Recorder:
             "collisions": counters.collisions,
             "eaten": counters.eaten,
         }
-        for prefix, values in (
-            ("sensation", m.sensations),
-            ("feeling", m.feelings),
-            ("hormone", m.hormones),
-        ):
-            for name, value in zip(SENSATIONS, values, strict=True):
-                row[f"{prefix}_{name}"] = value
-        for name, value in zip(EMOTIONS, m.intensities, strict=True):
-            row[f"emotion_{name}"] = value
+        row.update(_columns(self._sensation_keys, m.sensations))
+        row.update(_columns(self._feeling_keys, m.feelings))
+        row.update(_columns(self._hormone_keys, m.hormones))
+        row.update(_columns(self._emotion_keys, m.intensities))
         row["dominant"] = self.emotion_names[m.dominant]
         row["behaviour"] = self.choices[m.choice]
         row["decision"] = m.decision
         row["reward"] = m.reward
         row["td_error"] = m.td_error
-        for name, value in zip(self.choices, m.q, strict=True):
-            row[f"q_{name}"] = value
+        row.update(_columns(self._q_keys, m.q))
         return row
 
 

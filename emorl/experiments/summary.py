@@ -60,7 +60,10 @@ class Tally:
         if self._last_mood is not None and m.dominant != self._last_mood:
             self.mood_changes += 1
         self._last_mood = m.dominant
-        self._window += (energy, m.reward, 1.0)
+        window = self._window  # energy sum, reward sum, steps (item by item: no tuple array)
+        window[0] += energy
+        window[1] += m.reward
+        window[2] += 1.0
         if self.steps % self.sample_steps == 0:
             trace = self.trace
             trace["time"].append(self.steps * self.dt)

@@ -29,8 +29,11 @@ ROBOT_GROUP = 2
 OCCLUDER_GROUPS = (0, 1)
 """Geom groups a light ray can hit: walls and floor (0) and lamps (1), never the robot (2)."""
 
+_Z_AXIS = np.array([2, 5, 8])
+"""Entries of a flattened, row-major 3 x 3 rotation that form its third column (z axis)."""
 _SENSOR_STAGE = int(mj.mjtDisableBit.mjDSBL_SENSOR)
 """The disable flag of MuJoCo's sensor stage (see `KheperaPhysics.step`)."""
+_RK4 = int(mj.mjtIntegrator.mjINT_RK4)
 
 REQUIRED_NUMERICS = (
     "ir_table_distance",
@@ -74,6 +77,8 @@ class Layout:
     """Geoms of the robot's bodies (chassis, casters, wheels)."""
     obstacle_geoms: np.ndarray
     """Walls and lamps: contacts of the chassis with these are collisions."""
+    is_obstacle: np.ndarray
+    """(ngeom,) True for the geoms in `obstacle_geoms` (a lookup table by geom id)."""
     lamp_geoms: np.ndarray
     """(L,) the solid cylinder of each lamp, lamp0, lamp1, ..."""
     lamp_lights: np.ndarray
@@ -147,6 +152,7 @@ def build_layout(model: mj.MjModel, source: str) -> Layout:
         chassis_geom=chassis,
         robot_geoms=robot_geoms,
         obstacle_geoms=others,
+        is_obstacle=np.isin(np.arange(model.ngeom), others),
         lamp_geoms=np.array(lamp_geoms),
         lamp_lights=np.array(lamp_lights),
         lamp_bodies=np.array(lamp_bodies),
@@ -188,19 +194,20 @@ class KheperaPhysics(mujoco.Physics):
         mj_step's cost, are cast once per control step instead of `nstep` times.
         """
         model, data = self.model.ptr, self.data.ptr
-        if not self.legacy_step or model.opt.integrator == mj.mjtIntegrator.mjINT_RK4 or nstep < 2:
+        option = model.opt
+        if not self.legacy_step or option.integrator == _RK4 or nstep < 2:
             super().step(nstep)  # dm_control's own stepping for the cases not handled here
             return
-        flags = model.opt.disableflags
+        flags = option.disableflags
         with self.check_invalid_state():
-            model.opt.disableflags = flags | _SENSOR_STAGE
+            option.disableflags = flags | _SENSOR_STAGE
             try:
                 mj.mj_step2(model, data)
                 if nstep > 2:
                     mj.mj_step(model, data, nstep - 2)
                 mj.mj_step1(model, data)
             finally:
-                model.opt.disableflags = flags
+                option.disableflags = flags
             mj.mj_step2(model, data)
             mj.mj_step1(model, data)
 
@@ -245,7 +252,8 @@ class KheperaPhysics(mujoco.Physics):
     def sensor_frames(self) -> tuple[np.ndarray, np.ndarray]:
         """World positions (8, 3) and unit axes (8, 3) of the eight sensors."""
         sites = self.layout.sensor_site
-        return self.data.site_xpos[sites], self.data.site_xmat[sites][:, [2, 5, 8]]
+        # Each site's z axis is the third column of its row-major 3 x 3 world rotation.
+        return self.data.site_xpos[sites], self.data.site_xmat[sites[:, None], _Z_AXIS]
 
     def sensor_angles(self) -> np.ndarray:
         """(8,) heading of each sensor's axis in the robot frame (rad, 0 = forward)."""
@@ -281,10 +289,10 @@ class KheperaPhysics(mujoco.Physics):
         geom = data.contact.geom[:n]
         chassis = lay.chassis_geom
         on_chassis = geom == chassis
-        if not on_chassis.any():  # the usual case: only wheels and casters touch the floor
+        if not np.count_nonzero(on_chassis):  # usually only wheels and casters touch (the floor)
             return np.empty(0, dtype=geom.dtype)
         hits = np.concatenate([geom[on_chassis[:, 0], 1], geom[on_chassis[:, 1], 0]])
-        return np.unique(hits[np.isin(hits, lay.obstacle_geoms)])
+        return np.unique(hits[lay.is_obstacle[hits]])
 
     def clearance(self, point: np.ndarray, directions: np.ndarray) -> np.ndarray:
         """Distance from a point to the nearest wall or lamp along each direction (-1: none)."""

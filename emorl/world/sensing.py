@@ -97,7 +97,7 @@ class Light:
         p = self.physics
         positions, axes = p.sensor_frames()
         offset = p.lamp_positions()[:, None, :] - positions  # (L, 8, 3) sensor -> lamp
-        distance = np.linalg.norm(offset, axis=2)
+        distance = np.sqrt(np.add.reduce(offset * offset, axis=2))  # np.linalg.norm's own sum
         direction = offset / distance[:, :, None]
         cosine = np.einsum("sj,lsj->ls", axes, direction)
         if self.mode == "khepera-simulator":

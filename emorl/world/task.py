@@ -14,6 +14,7 @@ the food rules in `TaskConfig`.
 from __future__ import annotations
 
 import dataclasses
+import math
 from pathlib import Path
 
 import numpy as np
@@ -124,6 +125,7 @@ class Foraging(base.Task):
         self.command = np.zeros(2)
         self._touching = np.empty(0, dtype=np.int64)
         self._lamp_geoms = physics.layout.lamp_geoms
+        self._wheel_qvel = physics.layout.wheel_qvel.tolist()
         self._ctrl_low, self._ctrl_high = physics.model.actuator_ctrlrange[:2].T.copy()
         self.place_at_random(physics)
         self._rear = physics.rear_sensors()
@@ -139,7 +141,7 @@ class Foraging(base.Task):
 
     def before_step(self, action, physics: KheperaPhysics) -> None:
         action = np.asarray(action, dtype=np.float64).reshape(-1)
-        if action.shape != (2,) or not np.isfinite(action).all():
+        if action.shape != (2,) or not all(map(math.isfinite, action.tolist())):
             raise ValueError(f"action {action!r}: need two finite wheel commands (left, right)")
         # np.clip(action, low, high), without its Python wrapper's cost on every step.
         self.command = np.minimum(np.maximum(action, self._ctrl_low), self._ctrl_high)
@@ -206,7 +208,7 @@ class Foraging(base.Task):
         """Energy eaten this step, taken from the releasing lamps that light the rear."""
         cfg, food = self.config, self.food
         releasing = food.window > 0
-        if not releasing.any():
+        if not np.count_nonzero(releasing):
             return 0.0
         rear = self._light.level(self._light.counts(contributions[:, self._rear]))
         rear_level = rear.max(axis=1) if rear.size else np.zeros(len(food.lit))
@@ -224,18 +226,18 @@ class Foraging(base.Task):
         Clocks count whole control steps so that 4 s and 60 s are exact at any dt.
         """
         cfg, food = self.config, self.food
-        if food.window.any():
+        if np.count_nonzero(food.window):
             food.window = np.maximum(food.window - 1, 0)
-        refilling = food.refill > 0
         relit = False
-        if refilling.any():
+        if np.count_nonzero(food.refill):
+            refilling = food.refill > 0
             food.refill[refilling] -= 1
             done = refilling & (food.refill == 0)
             food.energy[done] = cfg.lamp_capacity
             food.lit[done] = True
-            relit = bool(done.any())
+            relit = bool(np.count_nonzero(done))
         emptied = food.lit & (food.energy <= 0.0)
-        if not emptied.any():
+        if not np.count_nonzero(emptied):
             return relit
         food.lit[emptied] = False
         food.window[emptied] = 0
@@ -245,7 +247,8 @@ class Foraging(base.Task):
     def _integrate_odometry(self, physics: KheperaPhysics) -> None:
         """Dead reckoning from the wheel encoders, as the robot itself could do."""
         lay = physics.layout
-        left, right = (physics.data.qvel[lay.wheel_qvel] * lay.wheel_radius).tolist()
+        qvel = physics.data.qvel.tolist()
+        left, right = (qvel[i] * lay.wheel_radius for i in self._wheel_qvel)
         forward, turn = (left + right) / 2.0, (right - left) / lay.axle
         x, y, heading = self.odometry.tolist()
         self.odometry = np.array(
@@ -263,7 +266,7 @@ class Foraging(base.Task):
         food = self.food
         signal = contributions.sum(axis=0)
         odour = 0.0  # no lamp releasing, no odour
-        if food.window.any():
+        if np.count_nonzero(food.window):
             x, y = physics.position()
             lamps = physics.lamp_positions()[:, :2]
             distance = np.hypot(lamps[:, 0] - x, lamps[:, 1] - y)
