@@ -39,7 +39,7 @@ def draw(folder: Path, tally: Tally, config) -> list[Path]:
     bottom.set_ylabel("intensity")
     bottom.set_xlabel("simulated time (min)")
     bottom.legend(loc="upper right", fontsize=7, ncol=5)
-    paths.append(_save(fig, folder / "energy_emotions.png"))
+    paths.append(save(fig, folder / "energy_emotions.png"))
 
     fig, (top, bottom) = plt.subplots(2, 1, figsize=(10, 3.5), sharex=True)
     top.scatter(t, tally.trace["choice"], s=2, marker="|")
@@ -49,7 +49,7 @@ def draw(folder: Path, tally: Tally, config) -> list[Path]:
     bottom.scatter(t, moods, s=2, marker="|", c="tab:orange")
     bottom.set_yticks(range(len(MOODS)), MOODS)
     bottom.set_xlabel("simulated time (min)")
-    paths.append(_save(fig, folder / "behaviour_timeline.png"))
+    paths.append(save(fig, folder / "behaviour_timeline.png"))
 
     fig, axes = plt.subplots(1, 3, figsize=(11, 3))
     curve = tally.curve
@@ -58,12 +58,17 @@ def draw(folder: Path, tally: Tally, config) -> list[Path]:
         ax.plot(ct, [c[key] for c in curve], marker="o", ms=3)
         ax.set_title(key.replace("_", " "))
         ax.set_xlabel("simulated time (min)")
-    paths.append(_save(fig, folder / "learning_curve.png"))
+    paths.append(save(fig, folder / "learning_curve.png"))
     return paths
 
 
-def _save(fig, path: Path) -> Path:
+DPI = 110
+"""Resolution of every emorl figure."""
+
+
+def save(fig, path: Path) -> Path:
+    """Write a figure as PNG and free it (figures are many in a sweep's report)."""
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    fig.savefig(path, dpi=DPI)
     plt.close(fig)
     return path

@@ -15,15 +15,13 @@ import html
 from pathlib import Path
 from typing import Any
 
-import matplotlib
+import matplotlib.pyplot as plt
+import numpy as np
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-
-from emorl.experiments import stats  # noqa: E402
-from emorl.experiments.summary import MOODS  # noqa: E402
-from emorl.experiments.sweep import load_results  # noqa: E402
+from emorl.experiments import stats
+from emorl.experiments.figures import save
+from emorl.experiments.summary import MOODS
+from emorl.experiments.sweep import load_results
 
 REPORT_MD = "report.md"
 REPORT_HTML = "report.html"
@@ -183,6 +181,7 @@ def figures(root: Path, data, out: Path) -> list[str]:
     names = []
     conditions = list(data)
 
+    colours = dict(zip(conditions, plt.get_cmap("tab20").colors, strict=False))
     fig, axes = plt.subplots(1, 2, figsize=(12, 4))
     for ax, metric in zip(axes, ("deaths_per_hour", "mean_energy"), strict=True):
         for c in conditions:
@@ -193,15 +192,16 @@ def figures(root: Path, data, out: Path) -> list[str]:
             t = np.array([w["time"] for w in curves[0][:n]]) / 60.0
             y = np.array([[w[metric] for w in k[:n]] for k in curves])
             mean = y.mean(axis=0)
-            ax.plot(t, mean, label=c, lw=1.2)
+            ax.plot(t, mean, label=c, lw=1.2, color=colours[c])
             if len(y) > 1:
                 cis = [stats.mean_ci(col) for col in y.T]
-                ax.fill_between(t, [ci.low for ci in cis], [ci.high for ci in cis], alpha=0.15)
+                low, high = [ci.low for ci in cis], [ci.high for ci in cis]
+                ax.fill_between(t, low, high, alpha=0.12, color=colours[c])
         ax.set_title(f"{METRICS[metric]} over time (mean, 95 % CI over seeds)")
         ax.set_xlabel("simulated time (min)")
     if axes[1].get_legend_handles_labels()[0]:
         axes[1].legend(fontsize=7, ncol=2)
-    names.append(_save(fig, out / "learning_curves.png"))
+    names.append(save(fig, out / "learning_curves.png").name)
 
     metrics = ("deaths_per_hour", "mean_energy", "collisions_per_hour", "decisions_per_hour")
     fig, axes = plt.subplots(1, len(metrics), figsize=(16, 4))
@@ -216,7 +216,7 @@ def figures(root: Path, data, out: Path) -> list[str]:
         ax.bar(range(len(conditions)), means, yerr=[lows, highs], capsize=2, color="tab:blue")
         ax.set_xticks(range(len(conditions)), conditions, rotation=60, ha="right", fontsize=7)
         ax.set_title(METRICS[metric], fontsize=9)
-    names.append(_save(fig, out / "conditions.png"))
+    names.append(save(fig, out / "conditions.png").name)
 
     fig, ax = plt.subplots(figsize=(10, 4))
     bottom = np.zeros(len(conditions))
@@ -230,15 +230,8 @@ def figures(root: Path, data, out: Path) -> list[str]:
     ax.set_xticks(range(len(conditions)), conditions, rotation=60, ha="right", fontsize=7)
     ax.set_title("time per dominant emotion")
     ax.legend(fontsize=7, loc="upper right")
-    names.append(_save(fig, out / "emotions.png"))
+    names.append(save(fig, out / "emotions.png").name)
     return names
-
-
-def _save(fig, path: Path) -> str:
-    fig.tight_layout()
-    fig.savefig(path, dpi=100)
-    plt.close(fig)
-    return path.name
 
 
 def report(root: Path, out: Path | None = None, cfg: ReportConfig = ReportConfig()) -> Path:
