@@ -34,7 +34,11 @@ PAPER: dict[str, dict[str, Any]] = {
 }
 """The conditions the six claims of SPEC section 6 need, and the baselines."""
 
+CALIBRATION = ("arbiter", "random", "avoid-only", "seek-only", "wall-only", "emotion")
+"""The conditions that judge the task's calibration (SPEC section 4) and the learner."""
+
 PRESETS: dict[str, dict[str, dict[str, Any]]] = {
+    "calibration": {name: PAPER[name] for name in CALIBRATION},
     "paper": {
         name: {"duration": PAPER_DURATION, "curve_window": PAPER_CURVE_WINDOW, **c}
         for name, c in PAPER.items()

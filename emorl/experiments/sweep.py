@@ -41,7 +41,8 @@ class SweepConfig:
     """Conditions as FIELD=V1,V2 items (any run option), crossed with each other,
     e.g. mind.controller.reward=emotion,sensation."""
     set: tuple[str, ...] = ()
-    """FIELD=VALUE settings applied to every trial (e.g. duration=1800)."""
+    """FIELD=VALUE settings applied to every trial, over the preset's own values
+    (e.g. duration=3600 for longer paper trials)."""
     seeds: int = 10
     """Seeds per condition (0..seeds-1)."""
     backend: Backend = "process"
@@ -124,8 +125,8 @@ def plan(spec: SweepConfig) -> list[Trial]:
         for seed in range(spec.seeds):
             folder = root / TRIALS_DIR / safe / f"seed-{seed}"
             trial_changes = {
-                **fixed,
                 **changes,
+                **fixed,
                 "seed": seed,
                 "out": str(folder),
                 "overwrite": True,
