@@ -19,7 +19,8 @@ and by the process's CPU clock (what other work on the machine disturbs least), 
 ratio to (a). Then, unless switched off:
 
   - the cost of each component of (c) in microseconds per control step, from a cProfile
-    of one run aggregated by component and scaled to (c)'s unprofiled time per step;
+    of one run aggregated by component, the profiler's own cost per call taken off, and
+    scaled to (c)'s unprofiled time per step;
   - the peak memory (max RSS) of one default-length `emorl run --no-progress`;
   - the speed-up of a process-pool sweep of two equal trials with 2 workers over 1;
   - with --scaling, how (b) and (c) grow with the run length and the number of lamps.
@@ -55,12 +56,15 @@ from emorl.mind.learner import LearnerConfig, QLearner
 from emorl.world.khepera import ARENA_XML
 from emorl.world.task import TaskConfig, make_environment
 
+# The targets of the performance issue, checked in the printout.
 TARGET_LOOP = 0.5
-"""Targets of the performance issue: (c) at least half of (a), recording under 10 %,"""
+"""(c) at least half as many control steps per second as (a)."""
 TARGET_RECORDING = 0.10
+"""Recording adds less than 10 % to the loop's time."""
 TARGET_MEMORY_MB = 500.0
-"""one default run under 500 MB, and two sweep workers at least 1.8 times one."""
+"""One default-length run in less than 500 MB."""
 TARGET_SWEEP = 1.8
+"""Two sweep workers at least 1.8 times as fast as one (on two free cores)."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -356,10 +360,12 @@ def component(function: tuple[str, int, str]) -> str | None:
     return None
 
 
-def breakdown(stats: pstats.Stats) -> dict[str, float]:
-    """Seconds of own time per component; a function of no component (numpy, torch,
-    builtins) is charged to the components of its callers, in proportion to the time
-    each caller spent in it."""
+def breakdown(stats: pstats.Stats) -> tuple[dict[str, float], dict[str, float]]:
+    """Seconds of own time and numbers of calls per component.
+
+    A function of no component (numpy, torch, builtins) is charged to the components of
+    its callers, in proportion to the time each caller spent in it.
+    """
     table = stats.stats  # type: ignore[attr-defined]
     shares: dict[tuple, dict[str, float]] = {}
 
@@ -382,28 +388,43 @@ def breakdown(stats: pstats.Stats) -> dict[str, float]:
         return result
 
     seconds: collections.Counter[str] = collections.Counter()
-    for function, (_, _, own_time, _, callers) in table.items():
+    calls: collections.Counter[str] = collections.Counter()
+    for function, (_, n_calls, own_time, _, callers) in table.items():
         own = component(function)
         if own is not None:
             seconds[own] += own_time
+            calls[own] += n_calls
             continue
-        edges = callers.items() if callers else [(None, (0, 0, own_time, own_time))]
+        edges = callers.items() if callers else [(None, (n_calls, n_calls, own_time, own_time))]
         for caller, edge in edges:
             split = owners(caller) if caller is not None else {"other": 1.0}
             for name, share in split.items():
                 seconds[name] += edge[2] * share
-    return dict(seconds)
+                calls[name] += edge[1] * share
+    return dict(seconds), dict(calls)
 
 
-def profile_full_loop(settings: Settings) -> dict[str, float]:
-    """Share of (c)'s time per component, from one cProfile'd run."""
+def profile_full_loop(settings: Settings, unprofiled: float) -> dict[str, float]:
+    """Share of (c)'s time per component, from one cProfile'd run of it.
+
+    The profiler adds a roughly fixed cost to every call it records, which would inflate
+    components made of many small Python and numpy calls against those that spend their
+    time in C (MuJoCo). That cost per call is estimated from the profiled run's excess
+    over `unprofiled` (the same run's wall time without the profiler) and taken off each
+    component in proportion to its calls before the shares are made.
+    """
     profiler = cProfile.Profile()
-    profiler.enable()
-    _full_loop(settings, record=True)
-    profiler.disable()
-    seconds = breakdown(pstats.Stats(profiler))
-    total = sum(seconds.values())
-    return {name: value / total for name, value in seconds.items()}
+    with clocks() as measured:
+        profiler.enable()
+        _full_loop(settings, record=True)
+        profiler.disable()
+    seconds, calls = breakdown(pstats.Stats(profiler))
+    per_call = max(0.0, measured[0] - unprofiled) / max(1.0, sum(calls.values()))
+    corrected = {}
+    for name, value in seconds.items():
+        corrected[name] = max(0.0, value - calls.get(name, 0.0) * per_call)
+    total = sum(corrected.values()) or 1.0
+    return {name: value / total for name, value in corrected.items()}
 
 
 def format_breakdown(shares: dict[str, float], per_step: float) -> str:
@@ -439,8 +460,14 @@ def peak_memory_mb(duration: float | None) -> tuple[float, float]:
     return kilobytes / 1024.0, wall
 
 
-def sweep_wall(workers: int, duration: float) -> float:
-    """Wall seconds of `emorl sweep` over two trials of `duration` simulated seconds."""
+def _children_cpu() -> float:
+    usage = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return usage.ru_utime + usage.ru_stime
+
+
+def sweep_wall(workers: int, duration: float) -> Timing:
+    """`emorl sweep` over two trials of `duration` simulated seconds: its wall time, and
+    the CPU time of all its processes (workers included)."""
     with tempfile.TemporaryDirectory() as tmp:
         args = (
             "sweep",
@@ -453,18 +480,22 @@ def sweep_wall(workers: int, duration: float) -> float:
             "--no-progress",
             "--out", str(Path(tmp) / "sweep"),
         )  # fmt: skip
-        start = time.perf_counter()
+        cpu, start = _children_cpu(), time.perf_counter()
         subprocess.run(_emorl(*args), check=True, stdout=subprocess.DEVNULL)
-        return time.perf_counter() - start
+        wall = time.perf_counter() - start
+    steps = 2 * int(round(duration / TaskConfig().control_timestep))
+    return Timing(f"sweep, {workers} worker(s)", steps, 2 * duration, wall, _children_cpu() - cpu)
 
 
-def sweep_speedup(duration: float, repeats: int) -> tuple[float, float]:
+def sweep_speedup(duration: float, repeats: int) -> tuple[Timing, Timing]:
     """Best wall time of a 2-trial sweep with 1 worker and with 2, rounds interleaved."""
-    one, two = float("inf"), float("inf")
+    best: dict[int, Timing] = {}
     for _ in range(repeats):
-        one = min(one, sweep_wall(1, duration))
-        two = min(two, sweep_wall(2, duration))
-    return one, two
+        for workers in (1, 2):
+            timing = sweep_wall(workers, duration)
+            if workers not in best or timing.wall < best[workers].wall:
+                best[workers] = timing
+    return best[1], best[2]
 
 
 # --------------------------------------------------------------------------- scaling
@@ -550,7 +581,7 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument(
         "--sweep-duration",
         type=float,
-        default=300.0,
+        default=1200.0,
         help="simulated seconds of each of the sweep's two trials",
     )
     parser.add_argument("--sweep-repeats", type=int, default=2)
@@ -575,8 +606,9 @@ def main(argv: list[str] | None = None) -> None:
 
     if not args.no_breakdown:
         full = next(t for t in timings if t.name.startswith("(c)"))
-        print("\ncost per component of (c) (cProfile shares, scaled to unprofiled time):")
-        print(format_breakdown(profile_full_loop(settings), full.wall / full.control_steps))
+        print("\ncost per component of (c) (cProfile, its per-call cost taken off, scaled to (c)):")
+        shares = profile_full_loop(settings, unprofiled=full.wall)
+        print(format_breakdown(shares, full.wall / full.control_steps))
 
     if not args.no_memory:  # first child process of this benchmark: see peak_memory_mb
         mb, wall = peak_memory_mb(args.memory_duration)
@@ -588,11 +620,15 @@ def main(argv: list[str] | None = None) -> None:
 
     if not args.no_sweep:
         one, two = sweep_speedup(args.sweep_duration, args.sweep_repeats)
-        speedup = one / two
+        speedup = one.wall / two.wall
         print(
             f"\nsweep of 2 trials x {args.sweep_duration:g} s (process backend): 1 worker "
-            f"{one:.1f} s, 2 workers {two:.1f} s, speed-up {speedup:.2f}x (target >= "
-            f"{TARGET_SWEEP}: {'met' if speedup >= TARGET_SWEEP else 'NOT met'})"
+            f"{one.wall:.1f} s, 2 workers {two.wall:.1f} s, speed-up {speedup:.2f}x (target >= "
+            f"{TARGET_SWEEP}: {'met' if speedup >= TARGET_SWEEP else 'NOT met'})\n"
+            f"  CPU seconds per wall second (cores the sweep got): 1 worker "
+            f"{one.cpu / one.wall:.2f}, 2 workers {two.cpu / two.wall:.2f}; CPU per trial "
+            f"{one.cpu / 2:.1f} s and {two.cpu / 2:.1f} s (other work on the machine shows "
+            "as 2 workers getting fewer than 2 cores)"
         )
 
     if args.scaling:

@@ -108,7 +108,7 @@ class Recorder:
 
     def row(self, step: int, time_s: float, env, obs, command, m: MindStep) -> dict[str, Any]:
         physics, task = env.physics, env.task
-        x, y, heading = physics.pose()
+        x, y, heading = physics.pose().tolist()  # Python floats: float64 columns, faster
         food, counters = task.food, task.counters
         row: dict[str, Any] = {
             "step": step,

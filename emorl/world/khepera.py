@@ -29,8 +29,6 @@ ROBOT_GROUP = 2
 OCCLUDER_GROUPS = (0, 1)
 """Geom groups a light ray can hit: walls and floor (0) and lamps (1), never the robot (2)."""
 
-_Z_AXIS = np.array([2, 5, 8])
-"""Entries of a flattened, row-major 3 x 3 rotation that form its third column (z axis)."""
 _SENSOR_STAGE = int(mj.mjtDisableBit.mjDSBL_SENSOR)
 """The disable flag of MuJoCo's sensor stage (see `KheperaPhysics.step`)."""
 _RK4 = int(mj.mjtIntegrator.mjINT_RK4)
@@ -252,8 +250,11 @@ class KheperaPhysics(mujoco.Physics):
     def sensor_frames(self) -> tuple[np.ndarray, np.ndarray]:
         """World positions (8, 3) and unit axes (8, 3) of the eight sensors."""
         sites = self.layout.sensor_site
-        # Each site's z axis is the third column of its row-major 3 x 3 world rotation.
-        return self.data.site_xpos[sites], self.data.site_xmat[sites[:, None], _Z_AXIS]
+        # Each site's z axis is the third column of its row-major 3 x 3 world rotation. Keep
+        # this indexing: it makes a column-major (8, 3) array, and a reduction over it (the
+        # light proxy's einsum) sums in an order that depends on that layout, so a C-ordered
+        # copy of the same numbers changes the last bit of the light readings.
+        return self.data.site_xpos[sites], self.data.site_xmat[sites][:, [2, 5, 8]]
 
     def sensor_angles(self) -> np.ndarray:
         """(8,) heading of each sensor's axis in the robot frame (rad, 0 = forward)."""
@@ -291,8 +292,8 @@ class KheperaPhysics(mujoco.Physics):
         on_chassis = geom == chassis
         if not np.count_nonzero(on_chassis):  # usually only wheels and casters touch (the floor)
             return np.empty(0, dtype=geom.dtype)
-        hits = np.concatenate([geom[on_chassis[:, 0], 1], geom[on_chassis[:, 1], 0]])
-        return np.unique(hits[lay.is_obstacle[hits]])
+        hits = geom[on_chassis[:, 0], 1].tolist() + geom[on_chassis[:, 1], 0].tolist()
+        return np.array(sorted({g for g in hits if lay.is_obstacle[g]}), dtype=geom.dtype)
 
     def clearance(self, point: np.ndarray, directions: np.ndarray) -> np.ndarray:
         """Distance from a point to the nearest wall or lamp along each direction (-1: none)."""

@@ -81,9 +81,11 @@ class Light:
         self.lamp_geoms = physics.layout.lamp_geoms.tolist()
         self.intensity = physics.lamp_intensity()
         self.attenuation = physics.lamp_attenuation()
-        # The same, shaped to broadcast against (L, 8) arrays of lamps x sensors.
-        self._intensity = self.intensity[:, None]
-        self._attenuation = tuple(self.attenuation.T[:, :, None])
+        # The same as (L, 8) arrays, lamps x sensors: numpy is much slower on tiny arrays
+        # when it has to broadcast.
+        shape = (self.n_lamps, len(physics.layout.sensor_site))
+        self._intensity = np.broadcast_to(self.intensity[:, None], shape).copy()
+        self._attenuation = [np.broadcast_to(a[:, None], shape).copy() for a in self.attenuation.T]
 
     def contributions(self, lit: np.ndarray) -> np.ndarray:
         """(L, 8) each lit lamp's share of each sensor's signal, before the table.
@@ -107,10 +109,13 @@ class Light:
             return np.where(seen, drop / self.sim_range * self.sim_depth, 0.0)
         a0, a1, a2 = self._attenuation
         irradiance = self._intensity * cosine / (a0 + (a1 + a2 * distance) * distance)
-        out = np.zeros_like(irradiance)
+        out = np.zeros(irradiance.shape)
         model, data, group, geomid = p.model.ptr, p.data.ptr, self._group, self._geomid
-        lamps, sensors = np.nonzero(lit[:, None] & (cosine > 0.0))
+        is_lit = lit.tolist()
+        lamps, sensors = (cosine > 0.0).nonzero()
         for lamp, s in zip(lamps.tolist(), sensors.tolist(), strict=True):
+            if not is_lit[lamp]:
+                continue
             # Visible when the first wall or lamp along the ray is the lamp itself.
             mj.mj_ray(model, data, positions[s], direction[lamp, s], group, 1, -1, geomid)
             if geomid.item() == self.lamp_geoms[lamp]:

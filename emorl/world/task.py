@@ -19,7 +19,6 @@ from pathlib import Path
 
 import numpy as np
 from dm_control.rl import control
-from dm_control.suite import base
 from dm_env import specs
 
 from emorl.world.khepera import KheperaPhysics, load_physics
@@ -95,14 +94,23 @@ class Counters:
     eaten: float = 0.0
 
 
-class Foraging(base.Task):
+class Foraging(control.Task):
     """Collect energy from food lamps; see the module docstring for the rules."""
 
     def __init__(self, config: TaskConfig = TaskConfig(), random=None):
-        super().__init__(random=random)
+        # Seeded like dm_control's suite tasks (a RandomState, or a seed for one), without
+        # importing dm_control.suite: its domains cost ~25 MB and 0.4 s at start-up.
+        if not isinstance(random, np.random.RandomState):
+            random = np.random.RandomState(random)
+        self._random = random
         self.config = config
         self._ir: InfraRed | None = None
         self._light: Light | None = None
+
+    @property
+    def random(self) -> np.random.RandomState:
+        """The task's random state: sensor noise and random poses."""
+        return self._random
 
     # dm_control hooks -----------------------------------------------------------
 
@@ -193,8 +201,9 @@ class Foraging(base.Task):
         its release window (if it still holds energy)."""
         food = self.food
         touching = physics.touching()
-        onsets = touching
-        if touching.size:  # most steps touch nothing, and then nothing starts
+        onsets = touching[:0]
+        # Most steps touch nothing, or what they touched on the last step: nothing starts.
+        if touching.size and touching.tolist() != self._touching.tolist():
             onsets = np.setdiff1d(touching, self._touching, assume_unique=True)
         self._touching = touching
         self.counters.collisions += len(onsets)
