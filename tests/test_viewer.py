@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import io
 import json
+import os
 import shutil
 import socket
 import subprocess
@@ -430,8 +431,9 @@ def test_browser_shows_scene_plots_and_moves_the_robot(app: ViewerApp, browser, 
         last = page.screenshot(path=str(tmp_path / "viewer.png"))
         assert first != last, "the page did not change when the timeline moved"
         assert _canvas_spread(page, last) > MIN_SPREAD, "the 3D view is blank"
-        DOCS_SCREENSHOT.parent.mkdir(parents=True, exist_ok=True)
-        shutil.copy(tmp_path / "viewer.png", DOCS_SCREENSHOT)
+        if os.environ.get("EMORL_UPDATE_DOCS"):  # refresh the docs' picture on request only
+            DOCS_SCREENSHOT.parent.mkdir(parents=True, exist_ok=True)
+            shutil.copy(tmp_path / "viewer.png", DOCS_SCREENSHOT)
     finally:
         page.close()
 
