@@ -6,7 +6,7 @@ differ between what we report and what we test. Motion is measured by driving th
 real task (`make_environment`); the senses by placing the robot statically and
 reading the task's own sensor models (`InfraRed`, `Light`).
 
-Sources are those of /work/shared/reference/khepera.md and SPEC section 2.
+Sources are those of docs/khepera.md (Khepera reference data) and the design, section 2.
 """
 
 from __future__ import annotations
