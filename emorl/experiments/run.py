@@ -18,13 +18,11 @@ from typing import Any
 
 import mujoco
 import numpy as np
-import torch
 from tqdm import tqdm
 
 import emorl
 from emorl.experiments import records
 from emorl.experiments.config import RunConfig, to_dict
-from emorl.experiments.figures import draw
 from emorl.experiments.summary import Tally, summarize
 from emorl.mind.behaviours import BEHAVIOURS
 from emorl.mind.controller import Mind, MindStep
@@ -68,7 +66,7 @@ def metadata(config: RunConfig, physics) -> dict[str, Any]:
         "emorl": emorl.__version__,
         "mujoco": mujoco.__version__,
         "dm_control": importlib.metadata.version("dm-control"),
-        "torch": torch.__version__,
+        "torch": importlib.metadata.version("torch"),
         "numpy": np.__version__,
         "python": platform.python_version(),
         "model_sha256": model_hash(physics),
@@ -172,6 +170,8 @@ def run(config: RunConfig, on_start=None) -> Path:
         {"wall_seconds": wall, "steps": steps, "steps_per_second": steps / max(wall, 1e-9)},
     )
     if config.figures:
+        from emorl.experiments.figures import draw  # matplotlib only when drawing
+
         draw(folder / records.FIGURES_DIR, tally, config)
     return folder
 
