@@ -281,18 +281,7 @@ def equivalence(a: Sample, b: Sample, margin: float) -> Comparison:
         t, p = math.nan, math.nan
     else:
         t, p = (t_low, p_low) if p_low >= p_high else (t_high, p_high)
-    return Comparison(
-        test="tost",
-        alternative="equivalence",
-        statistic=t,
-        p_value=p,
-        mean_diff=float(xa.mean() - xb.mean()),
-        effect_size=_cohen_d(xa, xb),
-        effect_name="cohen_d",
-        n_a=int(xa.size),
-        n_b=int(xb.size),
-        margin=m,
-    )
+    return _margin_comparison("tost", "equivalence", t, p, xa, xb, m)
 
 
 def noninferiority(
@@ -328,8 +317,16 @@ def _margin_test(
     worse: Literal["less", "greater"] = "less" if higher_is_better else "greater"
     alternative = worse if inferiority else better
     t, p = _shifted_welch(xa, xb, null_diff, alternative)
+    test = "inferiority" if inferiority else "noninferiority"
+    return _margin_comparison(test, alternative, t, p, xa, xb, m)
+
+
+def _margin_comparison(
+    test: str, alternative: str, t: float, p: float, xa: np.ndarray, xb: np.ndarray, m: float
+) -> Comparison:
+    """The result of a test against a margin (TOST, non-inferiority and its mirror)."""
     return Comparison(
-        test="inferiority" if inferiority else "noninferiority",
+        test=test,
         alternative=alternative,
         statistic=t,
         p_value=p,
