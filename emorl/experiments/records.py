@@ -64,6 +64,12 @@ MERGED_ROW_GROUP_ROWS = 65_536
 """Row-group size of the merged rollout: large enough to compress well, small enough
 that merging never holds more than one group of rows in memory."""
 
+# Rollouts pass through Arrow in large, short-lived tables (a part, a merged row group).
+# mimalloc, Arrow's default, keeps freed memory mapped, so each adds to the process's
+# resident size for good; the C library's allocator hands large blocks straight back.
+# Same bytes either way: a default run's merge peaks ~60 MB lower (docs/performance.md).
+pa.set_memory_pool(pa.system_memory_pool())
+
 JSON_INDENT = 2
 _TEMP_TOKEN_BYTES = 4
 _MAX_KEYS_SHOWN = 5
