@@ -85,16 +85,20 @@ class Behaviours:
         self.n = len(BEHAVIOURS)
 
     def light_level(self, light: np.ndarray) -> np.ndarray:
-        """Light counts as levels, 0 dark .. 1 brightest."""
-        return np.clip((self.dark - light) / (self.dark - self.bright), 0.0, 1.0)
+        """Light counts as levels, 0 dark .. 1 brightest.
+
+        min(max()) is np.clip's result for these finite counts, at half its cost.
+        """
+        level = (self.dark - light) / (self.dark - self.bright)
+        return np.minimum(np.maximum(level, 0.0), 1.0)
 
     def light_seen(self, light: np.ndarray) -> bool:
         """A lit lamp is in view of some sensor."""
-        return bool(self.light_level(light).max() >= self.cfg.light_level)
+        return max(self.light_level(light).tolist()) >= self.cfg.light_level
 
     def obstacle_seen(self, ir: np.ndarray) -> bool:
         """Something is within IR range."""
-        return bool(ir.max() >= self.cfg.obstacle_counts)
+        return max(ir.tolist()) >= self.cfg.obstacle_counts  # max of 8 floats: cheaper in Python
 
     def act(self, behaviour: int, obs: Mapping[str, np.ndarray]) -> np.ndarray:
         """Wheel commands of one behaviour for the current observation."""
@@ -129,10 +133,10 @@ class Behaviours:
         """Steer toward the brightest light, slowing near it; still if no light is seen."""
         cfg = self.cfg
         level = self.light_level(light)
-        if level.max() < cfg.light_level:
+        if max(level.tolist()) < cfg.light_level:
             return np.zeros(2)
         bearing = np.arctan2(level @ self.sin, level @ self.cos)
-        closing = max(cfg.seek_slowest, 1.0 - float(ir.max()) / self.ir_max)
+        closing = max(cfg.seek_slowest, 1.0 - max(ir.tolist()) / self.ir_max)
         forward = cfg.seek_speed * closing * max(0.0, np.cos(bearing))
         return self._drive(forward, cfg.seek_turn * bearing)
 
