@@ -32,6 +32,10 @@ OCCLUDER_GROUPS = (0, 1)
 _SENSOR_STAGE = int(mj.mjtDisableBit.mjDSBL_SENSOR)
 """The disable flag of MuJoCo's sensor stage (see `KheperaPhysics.step`)."""
 _RK4 = int(mj.mjtIntegrator.mjINT_RK4)
+_XMAT_SIZE = 9
+"""A frame's rotation in `site_xmat`: 3 x 3, row-major."""
+_Z_AXIS_COLUMN = np.array([2, 5, 8])
+"""Flat indices of a rotation's third column (the frame's z axis) within its 9 numbers."""
 
 REQUIRED_NUMERICS = (
     "ir_table_distance",
@@ -58,6 +62,8 @@ class Layout:
     """(8, 3) sensordata addresses of the rangefinders: centre, left and right ray."""
     sensor_site: np.ndarray
     """(8,) site ids of the IR/light sensors (their z axis is the sensor axis)."""
+    sensor_axis_index: np.ndarray
+    """(3, 8) flat indices into `site_xmat` of the sensors' z axes, x, y and z rows."""
     bumper_adr: int
     """sensordata address of the bumper's touch sensor."""
     wheel_qvel: np.ndarray
@@ -141,6 +147,7 @@ def build_layout(model: mj.MjModel, source: str) -> Layout:
     return Layout(
         ir_adr=ir_adr,
         sensor_site=sensor_site,
+        sensor_axis_index=sensor_site[None, :] * _XMAT_SIZE + _Z_AXIS_COLUMN[:, None],
         bumper_adr=int(model.sensor_adr[bumper]),
         wheel_qvel=np.array(wheel_qvel),
         wheel_gear=np.array(wheel_gear),
@@ -160,11 +167,52 @@ def build_layout(model: mj.MjModel, source: str) -> Layout:
     )
 
 
+@dataclasses.dataclass(frozen=True)
+class StateViews:
+    """numpy views of the `mjData` arrays read on every step, made once per `mjData`.
+
+    Each access through dm_control's `physics.data` wrapper makes a new view (~1 us);
+    these are the same memory, so they always show the current state.
+    """
+
+    qpos: np.ndarray
+    qvel: np.ndarray
+    ctrl: np.ndarray
+    sensordata: np.ndarray
+    site_xpos: np.ndarray
+    site_xmat: np.ndarray
+    light_xpos: np.ndarray
+    warnings: np.ndarray
+    """(mjNWARNING,) MuJoCo's warning counters (dm_control's invalid-state check)."""
+
+
+def state_views(data: mj.MjData) -> StateViews:
+    return StateViews(
+        qpos=data.qpos,
+        qvel=data.qvel,
+        ctrl=data.ctrl,
+        sensordata=data.sensordata,
+        site_xpos=data.site_xpos,
+        site_xmat=data.site_xmat,
+        light_xpos=data.light_xpos,
+        warnings=data.warning.number,
+    )
+
+
 class KheperaPhysics(mujoco.Physics):
     """The arena's physics with named accessors for the robot and the lamps."""
 
     _layout: Layout | None = None
     source: str = "arena.xml"
+    views: StateViews
+    mj_model: mj.MjModel
+    """The raw MuJoCo model and data (`model.ptr`, `data.ptr`), without two wrappers."""
+    mj_data: mj.MjData
+
+    def _reload_from_data(self, data) -> None:
+        super()._reload_from_data(data)
+        self.mj_model, self.mj_data = self.model.ptr, self.data.ptr
+        self.views = state_views(self.mj_data)
 
     @property
     def layout(self) -> Layout:
@@ -191,38 +239,59 @@ class KheperaPhysics(mujoco.Physics):
         step (tests/test_determinism.py pins a rollout); the rangefinders, a third of
         mj_step's cost, are cast once per control step instead of `nstep` times.
         """
-        model, data = self.model.ptr, self.data.ptr
+        model, data = self.mj_model, self.mj_data
         option = model.opt
         if not self.legacy_step or option.integrator == _RK4 or nstep < 2:
             super().step(nstep)  # dm_control's own stepping for the cases not handled here
             return
         flags = option.disableflags
-        with self.check_invalid_state():
+        warnings = self.views.warnings
+        before = warnings.tolist()
+        try:
             option.disableflags = flags | _SENSOR_STAGE
-            try:
-                mj.mj_step2(model, data)
-                if nstep > 2:
-                    mj.mj_step(model, data, nstep - 2)
-                mj.mj_step1(model, data)
-            finally:
-                option.disableflags = flags
             mj.mj_step2(model, data)
+            if nstep > 2:
+                mj.mj_step(model, data, nstep - 2)
             mj.mj_step1(model, data)
+        finally:
+            option.disableflags = flags
+        mj.mj_step2(model, data)
+        mj.mj_step1(model, data)
+        if warnings.tolist() != before:  # rare: let dm_control judge, as its step would
+            self._check_new_warnings(before)
+
+    def set_control(self, control: np.ndarray) -> None:
+        """dm_control's `set_control` (copy into `ctrl`), through the cached view."""
+        np.copyto(self.views.ctrl, control)
+
+    def _check_new_warnings(self, before: list[int]) -> None:
+        """dm_control's invalid-state check (`check_invalid_state`) over a step already made.
+
+        Comparing two lists costs a fraction of that check's numpy calls, so `step` does it
+        and comes here only when a warning count moved: the counts from before the step are
+        put back for the check's entry and the current ones restored inside it, so it
+        raises (or logs) exactly as around dm_control's own step.
+        """
+        warnings = self.views.warnings
+        after = warnings.copy()
+        warnings[:] = before
+        with self.check_invalid_state():
+            warnings[:] = after
 
     # The robot -----------------------------------------------------------------
 
     def ir_ranges(self) -> np.ndarray:
         """(8, 3) rangefinder distances in metres, -1 where a ray hits nothing."""
-        return self.data.sensordata[self.layout.ir_adr]
+        return self.views.sensordata[self.layout.ir_adr]
 
     def bumper_force(self) -> float:
         """Total contact normal force on the chassis rim (N)."""
-        return float(self.data.sensordata[self.layout.bumper_adr])
+        return self.views.sensordata.item(self.layout.bumper_adr)
 
     def wheel_speeds(self) -> np.ndarray:
         """(2,) measured wheel speeds, left and right, in Khepera units (8 mm/s)."""
         lay = self.layout
-        return self.data.qvel[lay.wheel_qvel] * lay.wheel_gear
+        return self.views.qvel[lay.wheel_qvel] * lay.wheel_gear
 
     def wheel_commands(self) -> np.ndarray:
         """(2,) the wheel commands in force, in Khepera units."""
@@ -234,14 +303,18 @@ class KheperaPhysics(mujoco.Physics):
 
     def pose(self) -> np.ndarray:
         """(3,) x, y (m) and heading (rad) of the robot in the world."""
+        return np.array(self.pose_floats())
+
+    def pose_floats(self) -> tuple[float, float, float]:
+        """`pose()` as Python floats, for callers that want the numbers, not an array."""
         adr = self.layout.root_qpos
-        x, y, _, w, _, _, z = self.data.qpos[adr : adr + 7].tolist()
-        return np.array([x, y, 2.0 * np.arctan2(z, w)])
+        x, y, _, w, _, _, z = self.views.qpos[adr : adr + 7].tolist()
+        return x, y, float(2.0 * np.arctan2(z, w))
 
     def position(self) -> np.ndarray:
         """(2,) x, y (m) of the robot in the world: `pose()` without the heading."""
         adr = self.layout.root_qpos
-        return self.data.qpos[adr : adr + 2].copy()
+        return self.views.qpos[adr : adr + 2].copy()
 
     def height(self) -> float:
         """Height of the robot's frame above the floor (m); one wheel radius at rest."""
@@ -249,12 +322,15 @@ class KheperaPhysics(mujoco.Physics):
 
     def sensor_frames(self) -> tuple[np.ndarray, np.ndarray]:
         """World positions (8, 3) and unit axes (8, 3) of the eight sensors."""
-        sites = self.layout.sensor_site
+        lay, views = self.layout, self.views
         # Each site's z axis is the third column of its row-major 3 x 3 world rotation. Keep
-        # this indexing: it makes a column-major (8, 3) array, and a reduction over it (the
-        # light proxy's einsum) sums in an order that depends on that layout, so a C-ordered
-        # copy of the same numbers changes the last bit of the light readings.
-        return self.data.site_xpos[sites], self.data.site_xmat[sites][:, [2, 5, 8]]
+        # the layout: `site_xmat[sites][:, [2, 5, 8]]` makes a column-major (8, 3) array, and
+        # a reduction over it (the light proxy's einsum) sums in an order that depends on
+        # that layout, so a C-ordered copy of the same numbers changes the last bit of the
+        # light readings. `take` of the (3, 8) flat indices, transposed, is that very array
+        # (same numbers, same strides) in one call instead of two fancy indexings.
+        axes = views.site_xmat.take(lay.sensor_axis_index).T
+        return views.site_xpos.take(lay.sensor_site, axis=0), axes
 
     def sensor_angles(self) -> np.ndarray:
         """(8,) heading of each sensor's axis in the robot frame (rad, 0 = forward)."""
@@ -283,13 +359,11 @@ class KheperaPhysics(mujoco.Physics):
     def touching(self) -> np.ndarray:
         """Sorted ids of the walls and lamps the robot's body touches now."""
         lay = self.layout
-        data = self.data.ptr
-        n = data.ncon
-        if n == 0:
+        data = self.mj_data
+        if data.ncon == 0:
             return np.empty(0, dtype=np.int64)
-        geom = data.contact.geom[:n]
-        chassis = lay.chassis_geom
-        on_chassis = geom == chassis
+        geom = data.contact.geom  # (ncon, 2): the bindings give the active contacts only
+        on_chassis = geom == lay.chassis_geom
         if not np.count_nonzero(on_chassis):  # usually only wheels and casters touch (the floor)
             return np.empty(0, dtype=geom.dtype)
         hits = geom[on_chassis[:, 0], 1].tolist() + geom[on_chassis[:, 1], 0].tolist()
@@ -313,7 +387,7 @@ class KheperaPhysics(mujoco.Physics):
 
     def lamp_positions(self) -> np.ndarray:
         """(L, 3) world positions of the lamps' lights."""
-        return self.data.light_xpos[self.layout.lamp_lights]
+        return self.views.light_xpos.take(self.layout.lamp_lights, axis=0)
 
     def lamp_intensity(self) -> np.ndarray:
         """(L,) intensity of each lamp's light (mean of its diffuse colour)."""

@@ -256,7 +256,7 @@ class Foraging(control.Task):
     def _integrate_odometry(self, physics: KheperaPhysics) -> None:
         """Dead reckoning from the wheel encoders, as the robot itself could do."""
         lay = physics.layout
-        qvel = physics.data.qvel.tolist()
+        qvel = physics.views.qvel.tolist()
         left, right = (qvel[i] * lay.wheel_radius for i in self._wheel_qvel)
         forward, turn = (left + right) / 2.0, (right - left) / lay.axle
         x, y, heading = self.odometry.tolist()
