@@ -19,6 +19,35 @@ from emorl.world.khepera import OCCLUDER_GROUPS, KheperaPhysics
 LightModelName = Literal["proxy", "khepera-simulator"]
 
 
+_UINT32_MAX = 0xFFFF_FFFF
+
+
+def randint(rng: np.random.RandomState, high: int, size: int) -> list[int]:
+    """`rng.randint(0, high, size)` as a list: the same numbers from the same draws.
+
+    `RandomState.randint` spends ~10 us a call on handling its arguments, for eight
+    numbers on every step. Its stream is frozen (NumPy's legacy guarantee): for a range
+    `0 .. high - 1` below 2**32 - 1 it draws 32-bit words of the MT19937 and keeps each
+    word masked to the range's bit width that falls in the range, rejecting the others.
+    This draws those words from the same bit generator (`random_raw` of an MT19937
+    gives exactly its 32-bit words), in order and never one too many, so the state
+    after it is the one `randint` leaves. Anything else goes to `randint` itself.
+    """
+    span = high - 1
+    bit_generator = getattr(rng, "_bit_generator", None)
+    if type(bit_generator) is not np.random.MT19937 or not 0 <= span < _UINT32_MAX:
+        return rng.randint(0, high, size).tolist()
+    if span == 0:
+        return [0] * size  # one value possible: randint draws nothing
+    mask = (1 << span.bit_length()) - 1
+    values: list[int] = []
+    while len(values) < size:
+        for word in bit_generator.random_raw(size - len(values)).tolist():
+            if (word := word & mask) <= span:
+                values.append(word)
+    return values
+
+
 def _clip(values: np.ndarray, low: float, high: float) -> np.ndarray:
     """np.clip for readings on every step: the same numbers, without its wrapper's cost."""
     return np.minimum(np.maximum(values, low), high)
@@ -34,6 +63,8 @@ class InfraRed:
         self.noise = float(physics.numeric("ir_noise")[0])
         self.floor = float(physics.numeric("ir_noise_floor")[0])
         self.max_counts = float(self.counts.max())
+        self._floor_high = int(self.floor) + 1
+        """Floor noise is drawn from 0 .. floor counts."""
         self.range = float(self.distance[-1])
 
     def clean(self, ranges: np.ndarray) -> np.ndarray:
@@ -47,7 +78,7 @@ class InfraRed:
         """Counts as the robot reads them: +-noise, and floor noise near zero."""
         counts = self.clean(ranges) * (1.0 + rng.uniform(-self.noise, self.noise, len(ranges)))
         low = counts < self.floor + 1.0
-        floor_noise = rng.randint(0, int(self.floor) + 1, len(ranges))
+        floor_noise = randint(rng, self._floor_high, len(ranges))
         counts = np.where(low, floor_noise, np.rint(counts))
         return _clip(counts, 0.0, self.max_counts)
 
@@ -81,11 +112,13 @@ class Light:
         self.lamp_geoms = physics.layout.lamp_geoms.tolist()
         self.intensity = physics.lamp_intensity()
         self.attenuation = physics.lamp_attenuation()
-        # The same as (L, 8) arrays, lamps x sensors: numpy is much slower on tiny arrays
-        # when it has to broadcast.
-        shape = (self.n_lamps, len(physics.layout.sensor_site))
-        self._intensity = np.broadcast_to(self.intensity[:, None], shape).copy()
-        self._attenuation = [np.broadcast_to(a[:, None], shape).copy() for a in self.attenuation.T]
+        self.n_sensors = len(physics.layout.sensor_site)
+        # Each lamp's intensity and attenuation terms as Python floats (the float32 MJCF
+        # values, exactly): the proxy computes a lamp's irradiance only where it is seen.
+        self._lamp_terms = [
+            (float(i), *map(float, a))
+            for i, a in zip(self.intensity.tolist(), self.attenuation.tolist(), strict=True)
+        ]
 
     def contributions(self, lit: np.ndarray) -> np.ndarray:
         """(L, 8) each lit lamp's share of each sensor's signal, before the table.
@@ -107,20 +140,26 @@ class Light:
             theta = np.arccos(np.clip(cosine, -1.0, 1.0))
             drop = np.cos(self.sim_factor * theta) * (self.sim_range - distance)
             return np.where(seen, drop / self.sim_range * self.sim_depth, 0.0)
-        a0, a1, a2 = self._attenuation
-        irradiance = self._intensity * cosine / (a0 + (a1 + a2 * distance) * distance)
-        out = np.zeros(irradiance.shape)
-        model, data, group, geomid = p.model.ptr, p.data.ptr, self._group, self._geomid
-        is_lit = lit.tolist()
-        lamps, sensors = (cosine > 0.0).nonzero()
-        for lamp, s in zip(lamps.tolist(), sensors.tolist(), strict=True):
-            if not is_lit[lamp]:
+        # The irradiance of a lamp seen by a sensor, intensity * cosine / attenuation, one
+        # entry at a time in Python floats: the same correctly rounded operations, in the
+        # same order, as on whole arrays, for the dozen entries a step needs.
+        out = [[0.0] * self.n_sensors for _ in range(self.n_lamps)]
+        model, data, group, geomid = p.mj_model, p.mj_data, self._group, self._geomid
+        rows = zip(lit.tolist(), cosine.tolist(), distance.tolist(), self._lamp_terms, strict=True)
+        for lamp, (is_lit, cosines, distances, terms) in enumerate(rows):
+            if not is_lit:
                 continue
-            # Visible when the first wall or lamp along the ray is the lamp itself.
-            mj.mj_ray(model, data, positions[s], direction[lamp, s], group, 1, -1, geomid)
-            if geomid.item() == self.lamp_geoms[lamp]:
-                out[lamp, s] = irradiance[lamp, s]
-        return out
+            intensity, a0, a1, a2 = terms
+            geom, directions, seen = self.lamp_geoms[lamp], direction[lamp], out[lamp]
+            for s, c in enumerate(cosines):
+                if not c > 0.0:  # the sensor faces away from the lamp (or NaN)
+                    continue
+                # Visible when the first wall or lamp along the ray is the lamp itself.
+                mj.mj_ray(model, data, positions[s], directions[s], group, 1, -1, geomid)
+                if geomid.item() == geom:
+                    d = distances[s]
+                    seen[s] = intensity * c / (a0 + (a1 + a2 * d) * d)
+        return np.array(out)
 
     def counts(self, signal: np.ndarray) -> np.ndarray:
         """Noise-free counts from a summed signal (per sensor)."""
