@@ -8,8 +8,15 @@ the same rollout bytes, the same errors.
 from __future__ import annotations
 
 import numpy as np
+import pyarrow.parquet as pq
 import pytest
 
+from emorl.experiments.records import (
+    ROLLOUT_FILE,
+    RolloutSchemaError,
+    RolloutWriter,
+    create_run_folder,
+)
 from emorl.world.sensing import randint
 
 SEEDS = 200
@@ -33,3 +40,68 @@ def test_randint_without_mt19937_falls_back_to_randint():
     slow = np.random.RandomState(np.random.PCG64(3))
     assert randint(fast, 51, SIZE) == slow.randint(0, 51, SIZE).tolist()
     assert randint(fast, 2**33, SIZE) == slow.randint(0, 2**33, SIZE).tolist()
+
+
+def _row(step: int) -> dict:
+    rng = np.random.default_rng(step)
+    return {
+        "step": step,
+        "time": step * 0.02,
+        "ir": rng.uniform(size=8),
+        "energy": float(rng.uniform()),
+        "hunger": np.float32(rng.uniform()),
+        "dominant": ("fear", "anger")[step % 2],
+        "decision": step % 5 == 0,
+        "lamps": np.array([step % 2 == 0, True, False]),
+        "q": rng.normal(size=3).astype(np.float32),
+    }
+
+
+def _values(writer: RolloutWriter, row: dict) -> tuple[list, list, list]:
+    order = writer.order
+    return (
+        [row[k] for k in order.scalars],
+        [row[k] for k in order.arrays],
+        [row[k] for k in order.strings],
+    )
+
+
+def test_append_values_writes_the_bytes_append_writes(tmp_path):
+    n, chunk = 23, 10
+    by_dict = RolloutWriter(create_run_folder(tmp_path / "dict"), chunk_rows=chunk)
+    by_values = RolloutWriter(create_run_folder(tmp_path / "values"), chunk_rows=chunk)
+    assert by_values.order is None
+    for step in range(n):
+        by_dict.append(_row(step))
+        if step == 0:
+            by_values.append(_row(step))
+        else:
+            by_values.append_values(*_values(by_values, _row(step)))
+    assert by_values.order.strings == ("dominant",)
+    assert by_values.order.arrays == ("ir", "lamps", "q")
+    by_dict.close()
+    by_values.close()
+    a, b = tmp_path / "dict" / ROLLOUT_FILE, tmp_path / "values" / ROLLOUT_FILE
+    assert a.read_bytes() == b.read_bytes()
+    assert pq.read_table(b).num_rows == n
+
+
+def test_append_values_rejects_what_append_rejects(tmp_path):
+    writer = RolloutWriter(create_run_folder(tmp_path / "run"), chunk_rows=10)
+    with pytest.raises(RolloutSchemaError, match="append the first row"):
+        writer.append_values([], [], [])
+    writer.append(_row(0))
+    scalars, arrays, strings = _values(writer, _row(1))
+    with pytest.raises(RolloutSchemaError, match="scalars"):
+        writer.append_values(scalars[:-1], arrays, strings)
+    wrong = list(arrays)
+    wrong[0] = wrong[0].astype(np.float32)
+    with pytest.raises(RolloutSchemaError, match="'ir'"):
+        writer.append_values(scalars, wrong, strings)
+    with pytest.raises(RolloutSchemaError, match="'dominant'"):
+        writer.append_values(scalars, arrays, [3])
+    with pytest.raises(RolloutSchemaError, match="'step'"):
+        writer.append_values(["x", *scalars[1:]], arrays, strings)
+    writer.append_values(scalars, arrays, strings)  # still usable
+    assert writer.rows == 2
+    writer.close()

@@ -29,7 +29,7 @@ import re
 import secrets
 import shutil
 import struct
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from types import TracebackType
 from typing import Any
@@ -375,6 +375,15 @@ def _field_for(key: Any, value: Any) -> _Field:
     return _Field(key, "scalar", dtype)
 
 
+@dataclasses.dataclass(frozen=True)
+class RowOrder:
+    """The keys of a rollout row by kind, in the order `RolloutWriter.append_values` takes."""
+
+    scalars: tuple[str, ...]
+    arrays: tuple[str, ...]
+    strings: tuple[str, ...]
+
+
 def _tuple_getter(keys: list[str]) -> Callable[[Row], tuple[Any, ...]]:
     """itemgetter, but always returning a tuple (itemgetter of one key does not)."""
     if len(keys) == 1:
@@ -490,11 +499,22 @@ class RolloutWriter:
         }
         self._fields = fields
         self._n_keys = len(fields)
+        self._order = RowOrder(
+            scalars=tuple(field.key for field in scalars),
+            arrays=tuple(self._arrays),
+            strings=tuple(self._strings),
+        )
+        self._string_buffers = tuple(self._strings.values())
 
     @property
     def columns(self) -> list[str]:
         """Column names in rollout order (empty until the first row)."""
         return [name for field in self._fields or [] for name in field.columns]
+
+    @property
+    def order(self) -> RowOrder | None:
+        """The keys by kind that `append_values` takes (None until the first row)."""
+        return self._order if self._fields is not None else None
 
     @property
     def rows(self) -> int:
@@ -534,15 +554,75 @@ class RolloutWriter:
                     raise TypeError(key)
                 buffer[i] = value
         except Exception as error:
-            # A half-stored row is harmless: it sits past the buffered count and is
-            # overwritten by the next row. A rejected first row fixes no schema.
-            mismatch = self._mismatch(row)
-            if self.rows == 0:
-                self._fields = None
+            self._reject(row, error)
+        self._stored(i)
+
+    def append_values(
+        self, scalars: Sequence[Any], arrays: Sequence[np.ndarray], strings: Sequence[str]
+    ) -> None:
+        """Store one row given as its values in `order`, after a first row through `append`.
+
+        The same row as `append` of the dict with those keys and values (the same checks,
+        the same bytes), for a caller that sends every row in one layout: it spares
+        building a dict of a few dozen keys per row and looking each key up again.
+        """
+        if self._closed:
+            raise RunFolderError(f"{self.folder}: the rollout writer is closed; open a new run")
+        if self._fields is None:
             raise RolloutSchemaError(
-                f"{self.folder}: rollout row {self.rows} {mismatch}; give every"
-                " row the keys, shapes and types of the first row"
-            ) from error
+                f"{self.folder}: append_values needs the columns fixed; append the first row"
+                " as a dict"
+            )
+        if self._buffered == self.chunk_rows:  # the last flush failed: retry before storing
+            self._flush()
+        order = self._order
+        sizes = (len(scalars), len(arrays), len(strings))
+        if sizes != (len(order.scalars), len(order.arrays), len(order.strings)):
+            raise RolloutSchemaError(
+                f"{self.folder}: rollout row {self.rows} has {sizes[0]} scalars, {sizes[1]}"
+                f" arrays and {sizes[2]} strings, expected {len(order.scalars)},"
+                f" {len(order.arrays)} and {len(order.strings)}; send the values in"
+                " writer.order"
+            )
+        i = self._buffered
+        try:
+            if self._scalar_getter is not None:
+                self._packer.pack_into(self._record_bytes, i * self._packer.size, *scalars)
+            for (_, flat, width), values in zip(self._array_slots, arrays, strict=True):
+                start = i * width
+                flat[start : start + width] = values
+            for buffer, value in zip(self._string_buffers, strings, strict=True):
+                if not isinstance(value, str):
+                    raise TypeError(value)
+                buffer[i] = value
+        except Exception as error:
+            self._reject(self._as_row(scalars, arrays, strings), error)
+        self._stored(i)
+
+    def _as_row(
+        self, scalars: Sequence[Any], arrays: Sequence[np.ndarray], strings: Sequence[str]
+    ) -> dict[str, Any]:
+        """The dict of a row given by values, for the error message of a rejected one."""
+        order = self._order
+        row = dict(zip(order.scalars, scalars, strict=True))
+        row.update(zip(order.arrays, arrays, strict=True))
+        row.update(zip(order.strings, strings, strict=True))
+        return row
+
+    def _reject(self, row: Any, error: Exception) -> None:
+        """Raise the schema error for a row that could not be stored."""
+        # A half-stored row is harmless: it sits past the buffered count and is
+        # overwritten by the next row. A rejected first row fixes no schema.
+        mismatch = self._mismatch(row)
+        if self.rows == 0:
+            self._fields = None
+        raise RolloutSchemaError(
+            f"{self.folder}: rollout row {self.rows} {mismatch}; give every"
+            " row the keys, shapes and types of the first row"
+        ) from error
+
+    def _stored(self, i: int) -> None:
+        """Count the row just stored at buffer index `i`; write a part when the chunk is full."""
         self._buffered = i + 1
         if self._buffered == self.chunk_rows:
             self._flush()

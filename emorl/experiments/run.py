@@ -91,7 +91,12 @@ def _columns(keys: tuple[str, ...], values: np.ndarray):
 
 
 class Recorder:
-    """Turns one control step into one rollout row (named, flat columns)."""
+    """Turns one control step into one rollout row (named, flat columns).
+
+    `write` sends the first row as the dict `row` makes, which fixes the columns, and
+    every later one as its values in the writer's order (`append_values`): the same row,
+    without a dict of 56 keys built and looked up again on every control step.
+    """
 
     def __init__(self, mind: Mind, task: Foraging):
         self.choices = mind.choices
@@ -103,10 +108,84 @@ class Recorder:
         self._hormone_keys = tuple(f"hormone_{name}" for name in SENSATIONS)
         self._emotion_keys = tuple(f"emotion_{name}" for name in EMOTIONS)
         self._q_keys = tuple(f"q_{name}" for name in self.choices)
+        self._by_values: bool | None = None  # None until the first row fixed the columns
+
+    def write(
+        self, writer: records.RolloutWriter, step: int, time_s: float, env, obs, command, m
+    ) -> None:
+        """Append this step's row to `writer`: `row`'s columns and values."""
+        if self._by_values:
+            writer.append_values(*self.values(step, time_s, env, obs, command, m))
+            return
+        row = self.row(step, time_s, env, obs, command, m)
+        writer.append(row)
+        if self._by_values is None:
+            # The writer orders each kind as the row does: check it once, or keep to dicts.
+            scalars, arrays, strings = self.values(step, time_s, env, obs, command, m)
+            kinds = (len(scalars), len(arrays), len(strings))
+            order = writer.order
+            expected = self._order(row, kinds)
+            self._by_values = (
+                order is not None and (order.scalars, order.arrays, order.strings) == expected
+            )
+
+    @staticmethod
+    def _order(row: dict[str, Any], kinds: tuple[int, int, int]):
+        """The keys of `values`' scalars, arrays and strings, read off a `row` dict."""
+        arrays = tuple(k for k, v in row.items() if isinstance(v, np.ndarray) and v.ndim)
+        strings = tuple(k for k, v in row.items() if isinstance(v, str))
+        scalars = tuple(k for k in row if k not in arrays and k not in strings)
+        if (len(scalars), len(arrays), len(strings)) != kinds:
+            return None
+        return scalars, arrays, strings
+
+    def values(self, step: int, time_s: float, env, obs, command, m) -> tuple[tuple, tuple, tuple]:
+        """`row`'s values as (scalars, arrays, strings), each in the order of its keys.
+
+        Vectors enter as `tolist()`: Python numbers pack into a column of the vector's own
+        dtype to the same bytes as its numpy scalars.
+        """
+        task = env.task
+        x, y, heading = env.physics.pose_floats()
+        food, counters = task.food, task.counters
+        scalars = (
+            step,
+            time_s,
+            x,
+            y,
+            heading,
+            obs["energy"][0],
+            obs["eating"][0],
+            obs["odour"][0],
+            obs["contact_force"][0],
+            bool(obs["bump"][0] > 0),
+            counters.deaths,
+            counters.collisions,
+            counters.eaten,
+            *m.sensations.tolist(),
+            *m.feelings.tolist(),
+            *m.hormones.tolist(),
+            *m.intensities.tolist(),
+            m.decision,
+            m.reward,
+            m.td_error,
+            *m.q.tolist(),
+        )
+        arrays = (
+            command,
+            obs["wheel_speeds"],
+            obs["ir"],
+            obs["light"],
+            food.lit,
+            food.energy,
+            food.window * task.dt,
+        )
+        strings = (self.emotion_names[m.dominant], self.choices[m.choice])
+        return scalars, arrays, strings
 
     def row(self, step: int, time_s: float, env, obs, command, m: MindStep) -> dict[str, Any]:
-        physics, task = env.physics, env.task
-        x, y, heading = physics.pose().tolist()  # Python floats: float64 columns, faster
+        task = env.task
+        x, y, heading = env.physics.pose_floats()  # Python floats: float64 columns, faster
         food, counters = task.food, task.counters
         row: dict[str, Any] = {
             "step": step,
@@ -190,7 +269,7 @@ def simulate(env, config: RunConfig, writer: records.RolloutWriter | None) -> tu
     for step in range(n_steps):
         command, m = mind.act(obs)
         if writer is not None:
-            writer.append(recorder.row(step, step * task.dt, env, obs, command, m))
+            recorder.write(writer, step, step * task.dt, env, obs, command, m)
         tally.add(obs, m, task.counters)
         obs = env.step(command).observation
         if (step + 1) % PROGRESS_EVERY == 0:
