@@ -7,6 +7,7 @@ the same rollout bytes, the same errors.
 
 from __future__ import annotations
 
+import mujoco as mj
 import numpy as np
 import pyarrow.parquet as pq
 import pytest
@@ -18,11 +19,13 @@ from emorl.experiments.records import (
     create_run_folder,
 )
 from emorl.world.sensing import randint
+from emorl.world.task import TaskConfig, make_environment
 
 SEEDS = 200
 SIZE = 8
 HIGHS = (1, 2, 3, 7, 8, 9, 51, 64, 65, 1000, 2**31, 2**32 - 1)
 """Ranges 0 .. high - 1 of every kind: one value, powers of two and their neighbours."""
+POSES = 600
 
 
 @pytest.mark.parametrize("high", HIGHS)
@@ -105,3 +108,40 @@ def test_append_values_rejects_what_append_rejects(tmp_path):
     writer.append_values(scalars, arrays, strings)  # still usable
     assert writer.rows == 2
     writer.close()
+
+
+def _array_proxy(light, lit: np.ndarray) -> np.ndarray:
+    """The light proxy as it was computed on whole (lamps, sensors) arrays."""
+    p = light.physics
+    positions, axes = p.sensor_frames()
+    offset = p.lamp_positions()[:, None, :] - positions
+    distance = np.sqrt(np.add.reduce(offset * offset, axis=2))
+    direction = offset / distance[:, :, None]
+    cosine = np.einsum("sj,lsj->ls", axes, direction)
+    shape = cosine.shape
+    intensity = np.broadcast_to(light.intensity[:, None], shape).copy()
+    a0, a1, a2 = (np.broadcast_to(a[:, None], shape).copy() for a in light.attenuation.T)
+    irradiance = intensity * cosine / (a0 + (a1 + a2 * distance) * distance)
+    out = np.zeros(shape)
+    geomid = np.zeros(1, dtype=np.int32)
+    for lamp, s in zip(*(cosine > 0.0).nonzero(), strict=True):
+        if lit[lamp]:
+            mj.mj_ray(p.mj_model, p.mj_data, positions[s], direction[lamp, s], light._group, 1,
+                      -1, geomid)  # fmt: skip
+            if geomid.item() == light.lamp_geoms[lamp]:
+                out[lamp, s] = irradiance[lamp, s]
+    return out
+
+
+def test_light_proxy_is_the_array_formula_bit_for_bit():
+    env = make_environment(TaskConfig(), seed=2)
+    env.reset()
+    task, light = env.task, env.task._light
+    seen = 0
+    for i in range(POSES):
+        task.place_at_random(env.physics)  # anywhere in the arena, facing anywhere
+        lit = np.array([True, i % 3 != 0, True])  # some lamps dark now and then
+        proxy = light.contributions(lit)
+        assert proxy.tobytes() == _array_proxy(light, lit).tobytes()
+        seen += np.count_nonzero(proxy)
+    assert seen > POSES  # lamps were in sight, and hidden, at many of the poses

@@ -363,11 +363,13 @@ class KheperaPhysics(mujoco.Physics):
         if data.ncon == 0:
             return np.empty(0, dtype=np.int64)
         geom = data.contact.geom  # (ncon, 2): the bindings give the active contacts only
-        on_chassis = geom == lay.chassis_geom
-        if not np.count_nonzero(on_chassis):  # usually only wheels and casters touch (the floor)
+        chassis = lay.chassis_geom
+        # A handful of contacts, usually only wheels and casters on the floor: Python ints
+        # cost less than the numpy masks and fancy indexing of so few.
+        partners = {b if a == chassis else a for a, b in geom.tolist() if chassis in (a, b)}
+        if not partners:
             return np.empty(0, dtype=geom.dtype)
-        hits = geom[on_chassis[:, 0], 1].tolist() + geom[on_chassis[:, 1], 0].tolist()
-        return np.array(sorted({g for g in hits if lay.is_obstacle[g]}), dtype=geom.dtype)
+        return np.array(sorted(g for g in partners if lay.is_obstacle[g]), dtype=geom.dtype)
 
     def clearance(self, point: np.ndarray, directions: np.ndarray) -> np.ndarray:
         """Distance from a point to the nearest wall or lamp along each direction (-1: none)."""

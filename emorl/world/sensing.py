@@ -69,8 +69,7 @@ class InfraRed:
 
     def clean(self, ranges: np.ndarray) -> np.ndarray:
         """Noise-free counts of each sensor from its (8, rays) ray distances."""
-        far = self.distance[-1]
-        ranges = np.where(ranges < 0.0, far, ranges)
+        ranges = np.where(ranges < 0.0, self.range, ranges)  # a Python float: cheaper
         per_ray = np.interp(ranges, self.distance, self.counts)
         return per_ray @ self.weights
 
