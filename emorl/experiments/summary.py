@@ -41,7 +41,7 @@ class Tally:
         self.mood_changes = 0
         self._last_choice = -1
         self._last_mood = None
-        self._window = np.zeros(3)  # energy sum, reward sum, steps
+        self._window = [0.0, 0.0, 0.0]  # energy sum, reward sum, steps
         self._window_start = Counters()
         self.curve: list[dict[str, float]] = []
         self.trace: dict[str, list] = {k: [] for k in ("time", "energy", "dominant", "choice")}
@@ -60,7 +60,7 @@ class Tally:
         if self._last_mood is not None and m.dominant != self._last_mood:
             self.mood_changes += 1
         self._last_mood = m.dominant
-        window = self._window  # energy sum, reward sum, steps (item by item: no tuple array)
+        window = self._window  # energy sum, reward sum, steps: Python floats, the same sums
         window[0] += energy
         window[1] += m.reward
         window[2] += 1.0
@@ -89,7 +89,7 @@ class Tally:
                 "eaten_per_hour": (counters.eaten - start.eaten) / hours,
             }
         )
-        self._window = np.zeros(3)
+        self._window = [0.0, 0.0, 0.0]
         self._window_start = Counters(**vars(counters))
 
 

@@ -134,7 +134,7 @@ class Foraging(control.Task):
         self._touching = np.empty(0, dtype=np.int64)
         self._lamp_geoms = physics.layout.lamp_geoms
         self._wheel_qvel = physics.layout.wheel_qvel.tolist()
-        self._ctrl_low, self._ctrl_high = physics.model.actuator_ctrlrange[:2].T.copy()
+        self._ctrl_low, self._ctrl_high = physics.model.actuator_ctrlrange[:2].T.tolist()
         self.place_at_random(physics)
         self._rear = physics.rear_sensors()
         self.sensor_angles = physics.sensor_angles()
@@ -151,8 +151,19 @@ class Foraging(control.Task):
         action = np.asarray(action, dtype=np.float64).reshape(-1)
         if action.shape != (2,) or not all(map(math.isfinite, action.tolist())):
             raise ValueError(f"action {action!r}: need two finite wheel commands (left, right)")
-        # np.clip(action, low, high), without its Python wrapper's cost on every step.
-        self.command = np.minimum(np.maximum(action, self._ctrl_low), self._ctrl_high)
+        # np.minimum(np.maximum(action, low), high) on two Python floats: for finite
+        # numbers (checked above) the same results, signed zeros included, for less than
+        # the cost of two ufunc calls.
+        (left, right), (low_left, low_right), (high_left, high_right) = (
+            action.tolist(),
+            self._ctrl_low,
+            self._ctrl_high,
+        )
+        left = left if left >= low_left else low_left
+        right = right if right >= low_right else low_right
+        left = left if left <= high_left else high_left
+        right = right if right <= high_right else high_right
+        self.command = np.array([left, right])
         physics.set_control(self.command)
 
     def after_step(self, physics: KheperaPhysics) -> None:
@@ -260,12 +271,11 @@ class Foraging(control.Task):
         left, right = (qvel[i] * lay.wheel_radius for i in self._wheel_qvel)
         forward, turn = (left + right) / 2.0, (right - left) / lay.axle
         x, y, heading = self.odometry.tolist()
+        # np.cos and np.sin as before (libm's may round differently); the arithmetic on
+        # Python floats is the same float64 operations as on numpy scalars, and cheaper.
+        cos, sin, dt = float(np.cos(heading)), float(np.sin(heading)), self.dt
         self.odometry = np.array(
-            [
-                x + forward * np.cos(heading) * self.dt,
-                y + forward * np.sin(heading) * self.dt,
-                heading + turn * self.dt,
-            ]
+            [x + forward * cos * dt, y + forward * sin * dt, heading + turn * dt]
         )
 
     def _sense(
