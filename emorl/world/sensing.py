@@ -142,14 +142,14 @@ class Light:
         # The irradiance of a lamp seen by a sensor, intensity * cosine / attenuation, one
         # entry at a time in Python floats: the same correctly rounded operations, in the
         # same order, as on whole arrays, for the dozen entries a step needs.
-        out = [[0.0] * self.n_sensors for _ in range(self.n_lamps)]
+        out = np.zeros((self.n_lamps, self.n_sensors))
         model, data, group, geomid = p.mj_model, p.mj_data, self._group, self._geomid
         rows = zip(lit.tolist(), cosine.tolist(), distance.tolist(), self._lamp_terms, strict=True)
         for lamp, (is_lit, cosines, distances, terms) in enumerate(rows):
             if not is_lit:
                 continue
             intensity, a0, a1, a2 = terms
-            geom, directions, seen = self.lamp_geoms[lamp], direction[lamp], out[lamp]
+            geom, directions = self.lamp_geoms[lamp], direction[lamp]
             for s, c in enumerate(cosines):
                 if not c > 0.0:  # the sensor faces away from the lamp (or NaN)
                     continue
@@ -157,8 +157,8 @@ class Light:
                 mj.mj_ray(model, data, positions[s], directions[s], group, 1, -1, geomid)
                 if geomid.item() == geom:
                     d = distances[s]
-                    seen[s] = intensity * c / (a0 + (a1 + a2 * d) * d)
-        return np.array(out)
+                    out[lamp, s] = intensity * c / (a0 + (a1 + a2 * d) * d)
+        return out
 
     def counts(self, signal: np.ndarray) -> np.ndarray:
         """Noise-free counts from a summed signal (per sensor)."""
