@@ -12,12 +12,15 @@ import numpy as np
 import pyarrow.parquet as pq
 import pytest
 
+from emorl.experiments.config import RunConfig
 from emorl.experiments.records import (
     ROLLOUT_FILE,
     RolloutSchemaError,
     RolloutWriter,
     create_run_folder,
 )
+from emorl.experiments.run import Recorder, body_ranges
+from emorl.mind.controller import Mind
 from emorl.world.sensing import randint
 from emorl.world.task import TaskConfig, make_environment
 
@@ -145,3 +148,24 @@ def test_light_proxy_is_the_array_formula_bit_for_bit():
         assert proxy.tobytes() == _array_proxy(light, lit).tobytes()
         seen += np.count_nonzero(proxy)
     assert seen > POSES  # lamps were in sight, and hidden, at many of the poses
+
+
+def test_recorder_writes_by_values_the_rows_it_makes(tmp_path):
+    config = RunConfig()
+    env = make_environment(config.task, seed=3)
+    obs = env.reset().observation
+    task = env.task
+    mind = Mind(config.mind, body_ranges(task), task.sensor_angles, task.dt, seed=3)
+    recorder = Recorder(mind, task)
+    by_values = RolloutWriter(create_run_folder(tmp_path / "values"), chunk_rows=16)
+    by_dict = RolloutWriter(create_run_folder(tmp_path / "dict"), chunk_rows=16)
+    for step in range(40):
+        command, m = mind.act(obs)
+        recorder.write(by_values, step, step * task.dt, env, obs, command, m)
+        by_dict.append(recorder.row(step, step * task.dt, env, obs, command, m))
+        obs = env.step(command).observation
+    assert recorder._by_values  # the fast path was taken
+    by_values.close()
+    by_dict.close()
+    a, b = tmp_path / "values" / ROLLOUT_FILE, tmp_path / "dict" / ROLLOUT_FILE
+    assert a.read_bytes() == b.read_bytes()

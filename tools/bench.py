@@ -356,7 +356,7 @@ def component(function: tuple[str, int, str]) -> str | None:
     if path.endswith("/emorl/world/task.py"):
         return SENSING if name in _SENSING_STEPS else FOOD
     if path.endswith("/emorl/experiments/run.py"):
-        recorder = ("row", "values", "write", "_order", "__init__")
+        recorder = ("row", "values", "write", "__init__")
         return "recorder/writer" if name in recorder else "loop and tally"
     return None
 

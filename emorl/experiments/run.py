@@ -90,6 +90,28 @@ def _columns(keys: tuple[str, ...], values: np.ndarray):
     return zip(keys, values, strict=True)
 
 
+def _same_bytes(a: Any, b: Any) -> bool:
+    """Whether two row values store alike: numbers as float64 bits, arrays as bytes."""
+    if isinstance(a, str) or isinstance(b, str):
+        return a == b
+    a, b = np.asarray(a), np.asarray(b)
+    if a.ndim == 0 and b.ndim == 0:
+        return np.float64(a).tobytes() == np.float64(b).tobytes()
+    return a.dtype == b.dtype and a.shape == b.shape and a.tobytes() == b.tobytes()
+
+
+def _agrees(row: dict[str, Any], order: records.RowOrder, values: tuple) -> bool:
+    """Whether `values` holds `row`'s values in the writer's `order`, kind by kind."""
+    kinds = (order.scalars, order.arrays, order.strings)
+    if tuple(map(len, values)) != tuple(map(len, kinds)):
+        return False
+    return all(
+        _same_bytes(row[key], value)
+        for keys, items in zip(kinds, values, strict=True)
+        for key, value in zip(keys, items, strict=True)
+    )
+
+
 class Recorder:
     """Turns one control step into one rollout row (named, flat columns).
 
@@ -119,25 +141,10 @@ class Recorder:
             return
         row = self.row(step, time_s, env, obs, command, m)
         writer.append(row)
-        if self._by_values is None:
-            # The writer orders each kind as the row does: check it once, or keep to dicts.
-            scalars, arrays, strings = self.values(step, time_s, env, obs, command, m)
-            kinds = (len(scalars), len(arrays), len(strings))
+        if self._by_values is None:  # check `values` against `row` once, or keep to dicts
             order = writer.order
-            expected = self._order(row, kinds)
-            self._by_values = (
-                order is not None and (order.scalars, order.arrays, order.strings) == expected
-            )
-
-    @staticmethod
-    def _order(row: dict[str, Any], kinds: tuple[int, int, int]):
-        """The keys of `values`' scalars, arrays and strings, read off a `row` dict."""
-        arrays = tuple(k for k, v in row.items() if isinstance(v, np.ndarray) and v.ndim)
-        strings = tuple(k for k, v in row.items() if isinstance(v, str))
-        scalars = tuple(k for k in row if k not in arrays and k not in strings)
-        if (len(scalars), len(arrays), len(strings)) != kinds:
-            return None
-        return scalars, arrays, strings
+            values = self.values(step, time_s, env, obs, command, m)
+            self._by_values = order is not None and _agrees(row, order, values)
 
     def values(self, step: int, time_s: float, env, obs, command, m) -> tuple[tuple, tuple, tuple]:
         """`row`'s values as (scalars, arrays, strings), each in the order of its keys.

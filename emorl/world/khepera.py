@@ -187,6 +187,7 @@ class StateViews:
 
 
 def state_views(data: mj.MjData) -> StateViews:
+    """The views of one `mjData`; they stay valid as long as it lives."""
     return StateViews(
         qpos=data.qpos,
         qvel=data.qvel,
@@ -210,6 +211,7 @@ class KheperaPhysics(mujoco.Physics):
     mj_data: mj.MjData
 
     def _reload_from_data(self, data) -> None:
+        """dm_control's hook for a new `mjData` (construction, reload): remake the views."""
         super()._reload_from_data(data)
         self.mj_model, self.mj_data = self.model.ptr, self.data.ptr
         self.views = state_views(self.mj_data)
