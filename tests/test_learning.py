@@ -41,6 +41,9 @@ def compare(tmp_path, seeds, duration):
 
 @pytest.mark.slow
 def test_emotion_learning_beats_random_selection_full(tmp_path):
+    """SPEC 6, claim 1. It does not hold at the current calibration: the learner eats more
+    than random selection but also runs more, and dies as often (docs/experiments.md,
+    "What the learner does differently from random"). Kept as the claim's check."""
     results = compare(tmp_path, seeds=5, duration=1800.0)
     (deaths_l, deaths_r), (energy_l, energy_r) = results["deaths_per_hour"], results["mean_energy"]
     assert deaths_l < deaths_r or energy_l > energy_r, results
