@@ -19,6 +19,7 @@ rollout is its complete parts, readable with `load_rollout`.
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import enum
 import json
@@ -63,12 +64,6 @@ ROLLOUT_COMPRESSION_LEVEL = 3
 MERGED_ROW_GROUP_ROWS = 65_536
 """Row-group size of the merged rollout: large enough to compress well, small enough
 that merging never holds more than one group of rows in memory."""
-
-# Rollouts pass through Arrow in large, short-lived tables (a part, a merged row group).
-# mimalloc, Arrow's default, keeps freed memory mapped, so each adds to the process's
-# resident size for good; the C library's allocator hands large blocks straight back.
-# Same bytes either way: a default run's merge peaks ~60 MB lower (docs/performance.md).
-pa.set_memory_pool(pa.system_memory_pool())
 
 JSON_INDENT = 2
 _TEMP_TOKEN_BYTES = 4
@@ -409,6 +404,24 @@ def _write_part(path: Path, table: pa.Table) -> None:
     )
 
 
+@contextlib.contextmanager
+def _memory_handed_back():
+    """Arrow allocates from the C library's allocator inside this block.
+
+    The merge passes the whole rollout through large, short-lived tables (each part read,
+    each row group written). mimalloc, Arrow's default, keeps freed pages mapped, so each
+    would add to the run's resident size for good; glibc hands large blocks straight back.
+    The file is the same byte for byte; a default run peaks ~60 MB lower
+    (docs/performance.md, "Memory").
+    """
+    previous = pa.default_memory_pool()
+    pa.set_memory_pool(pa.system_memory_pool())
+    try:
+        yield
+    finally:
+        pa.set_memory_pool(previous)
+
+
 class RolloutWriter:
     """Buffers one row per control step and writes the rollout in crash-safe chunks.
 
@@ -700,29 +713,34 @@ class RolloutWriter:
         """Stream the parts, in order, into one rollout.parquet, then remove them."""
         parts = _part_paths(self._parts_dir)
         if parts:
-            schema = _read_parquet(parts[0]).schema
-
-            def write(temp: Path) -> None:
-                with pq.ParquetWriter(
-                    str(temp),
-                    schema,
-                    compression=ROLLOUT_COMPRESSION,
-                    compression_level=ROLLOUT_COMPRESSION_LEVEL,
-                    use_dictionary=_string_columns(schema),
-                ) as writer:
-                    pending: pa.Table | None = None
-                    for part in parts:
-                        table = _read_parquet(part)
-                        pending = table if pending is None else pa.concat_tables([pending, table])
-                        # Fixed-size row groups: the file depends on the rows only.
-                        while pending.num_rows >= MERGED_ROW_GROUP_ROWS:
-                            writer.write_table(pending.slice(0, MERGED_ROW_GROUP_ROWS))
-                            pending = pending.slice(MERGED_ROW_GROUP_ROWS)
-                    if pending is not None and pending.num_rows:
-                        writer.write_table(pending)
-
-            _atomic_write(self.folder / ROLLOUT_FILE, write)
+            with _memory_handed_back():
+                self._merge_parts(parts)
         shutil.rmtree(self._parts_dir)
+
+    def _merge_parts(self, parts: list[Path]) -> None:
+        """Write the parts' rows into rollout.parquet in fixed-size row groups."""
+        schema = _read_parquet(parts[0]).schema
+
+        def write(temp: Path) -> None:
+            with pq.ParquetWriter(
+                str(temp),
+                schema,
+                compression=ROLLOUT_COMPRESSION,
+                compression_level=ROLLOUT_COMPRESSION_LEVEL,
+                use_dictionary=_string_columns(schema),
+            ) as writer:
+                pending: pa.Table | None = None
+                for part in parts:
+                    table = _read_parquet(part)
+                    pending = table if pending is None else pa.concat_tables([pending, table])
+                    # Fixed-size row groups: the file depends on the rows only.
+                    while pending.num_rows >= MERGED_ROW_GROUP_ROWS:
+                        writer.write_table(pending.slice(0, MERGED_ROW_GROUP_ROWS))
+                        pending = pending.slice(MERGED_ROW_GROUP_ROWS)
+                if pending is not None and pending.num_rows:
+                    writer.write_table(pending)
+
+        _atomic_write(self.folder / ROLLOUT_FILE, write)
 
     def close(self, finished: bool = True, error: str | None = None) -> None:
         """Flush the last rows; then merge and mark finished, or mark failed with `error`.
