@@ -7,7 +7,7 @@ import pytest
 from emorl.cli import main
 from emorl.experiments import records
 from emorl.experiments.report import report
-from emorl.experiments.sweep import SweepConfig, load_results, plan, sweep
+from emorl.experiments.sweep import SweepConfig, load_results, plan, results, sweep
 from emorl.world.khepera import ARENA_XML
 
 TINY = ("duration=6", "figures=false", "record=false")
@@ -107,3 +107,19 @@ def test_bad_sweep_specs_get_one_line_errors_before_any_trial(tmp_path, args, me
     text = str(stop.value.code)
     assert len(text.splitlines()) == 1 and message in text, text
     assert not (out / "trials").exists()
+
+
+def test_results_of_a_sweep_without_a_folder_leave_nothing_behind(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    spec = SweepConfig(
+        out="",
+        grid=("mind.controller.selection=random",),
+        set=("duration=1", "record=false", "figures=false"),
+        seeds=1,
+        backend="serial",
+        report=False,
+        progress=False,
+    )
+    (trial,) = results(spec)
+    assert trial["condition"] == "selection=random" and "summary" in trial, trial
+    assert not any(tmp_path.iterdir())

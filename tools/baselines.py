@@ -9,9 +9,8 @@ one line per trial. Usage: python tools/baselines.py --duration 1200 --seeds 2
 from __future__ import annotations
 
 import argparse
-import tempfile
 
-from emorl.experiments.sweep import SweepConfig, load_results, sweep
+from emorl.experiments.sweep import SweepConfig, results
 
 
 def main() -> None:
@@ -21,19 +20,18 @@ def main() -> None:
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--out", default="", help="sweep folder to keep (default: temporary)")
     args = parser.parse_args()
-    with tempfile.TemporaryDirectory() as scratch:
-        spec = SweepConfig(
-            out=args.out or scratch,
-            preset="calibration",
-            set=(f"duration={args.duration}", "record=false", "figures=false"),
-            seeds=args.seeds,
-            workers=args.workers,
-            report=False,
-        )
-        results = load_results(sweep(spec))
+    spec = SweepConfig(
+        out=args.out,
+        preset="calibration",
+        set=(f"duration={args.duration}", "record=false", "figures=false"),
+        seeds=args.seeds,
+        workers=args.workers,
+        report=False,
+    )
+    trials = results(spec)
     print(f"{'condition':12} {'seed':>4} {'deaths/h':>9} {'energy':>7} {'eaten/h':>8} "
           f"{'bumps':>6} {'coll/h':>7}")  # fmt: skip
-    for r in results:
+    for r in trials:
         s = r.get("summary")
         if s is None:
             print(f"{r['condition']:12} {r['seed']:4d} failed: {r['error']}")

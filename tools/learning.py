@@ -10,12 +10,11 @@ Usage: python tools/learning.py --duration 1800 --seeds 5 --workers 2
 from __future__ import annotations
 
 import argparse
-import tempfile
 
 import numpy as np
 
 from emorl.experiments import stats
-from emorl.experiments.sweep import SweepConfig, load_results, sweep
+from emorl.experiments.sweep import SweepConfig, results
 
 METRICS = (
     ("deaths_per_hour", "less"),
@@ -32,19 +31,18 @@ def main() -> None:
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--out", default="", help="sweep folder to keep (default: temporary)")
     args = parser.parse_args()
-    with tempfile.TemporaryDirectory() as scratch:
-        spec = SweepConfig(
-            out=args.out or scratch,
-            grid=("mind.controller.selection=learned,random",),
-            set=(f"duration={args.duration}", "record=false", "figures=false"),
-            seeds=args.seeds,
-            workers=args.workers,
-            report=False,
-        )
-        results = load_results(sweep(spec))
+    spec = SweepConfig(
+        out=args.out,
+        grid=("mind.controller.selection=learned,random",),
+        set=(f"duration={args.duration}", "record=false", "figures=false"),
+        seeds=args.seeds,
+        workers=args.workers,
+        report=False,
+    )
+    trials = results(spec)
     by_condition: dict[str, list[dict]] = {}
     print(f"{'condition':24} {'seed':>4} {'deaths/h':>9} {'energy':>7} {'eaten/h':>8}")
-    for r in results:
+    for r in trials:
         s = r.get("summary")
         if s is None:
             raise SystemExit(f"{r['condition']} seed {r['seed']} failed: {r['error']}")

@@ -14,6 +14,7 @@ from __future__ import annotations
 import dataclasses
 import itertools
 import os
+import tempfile
 import traceback
 from collections.abc import Iterator
 from pathlib import Path
@@ -288,3 +289,15 @@ def load_results(root: Path) -> list[dict[str, Any]]:
             item["error"] = status.get("error") or f"trial {status.get('state')}"
         out.append(item)
     return out
+
+
+def results(spec: SweepConfig) -> list[dict[str, Any]]:
+    """Run a sweep and return its trials' results (`load_results`).
+
+    An empty `spec.out` sweeps into a temporary folder, removed once the results are read:
+    for scripts that want the numbers, not the runs.
+    """
+    if spec.out:
+        return load_results(sweep(spec))
+    with tempfile.TemporaryDirectory() as scratch:
+        return load_results(sweep(dataclasses.replace(spec, out=scratch)))
