@@ -44,6 +44,71 @@ def test_q_values_converge_to_value_iteration():
     np.testing.assert_allclose(q_hat, q_star, atol=0.1)
 
 
+DURATION = np.array([[1.0, 4.0, 2.0], [8.0, 1.0, 3.0], [2.0, 6.0, 1.0]])
+"""Seconds each (state, action) of the MDP above takes, for the semi-Markov discount."""
+
+
+def test_semi_markov_q_values_converge_to_their_value_iteration():
+    cfg = LearnerConfig(discount_seconds=3.0)
+    learner = QLearner(N_FEATURES, N_ACTIONS, cfg, seed=0)
+    rng = np.random.default_rng(1)
+    for _ in range(4000):
+        s, a = rng.integers(N_STATES), rng.integers(N_ACTIONS)
+        learner.update(
+            FEATURES[s], int(a), float(REWARD[s, a]), FEATURES[NEXT[s, a]], DURATION[s, a]
+        )
+    g = cfg.discount ** (DURATION / cfg.discount_seconds)
+    q_star = np.zeros((N_STATES, N_ACTIONS))
+    for _ in range(2000):
+        q_star = REWARD * (1.0 - g) / (1.0 - cfg.discount) + g * q_star.max(axis=1)[NEXT]
+    q_hat = np.stack([learner.values(FEATURES[s]) for s in range(N_STATES)])
+    np.testing.assert_array_equal(np.argsort(q_hat, axis=1), np.argsort(q_star, axis=1))
+    np.testing.assert_allclose(q_hat, q_star, atol=0.15)
+    # Durations matter: the per-decision values of the same MDP are ordered differently.
+    assert not np.array_equal(np.argsort(q_star, axis=1), np.argsort(optimal_q(0.9), axis=1))
+
+
+def test_semi_markov_backup_is_the_papers_for_one_time_unit_and_scales_with_time():
+    paper = QLearner(N_FEATURES, N_ACTIONS, LearnerConfig(), seed=0)
+    timed = QLearner(N_FEATURES, N_ACTIONS, LearnerConfig(discount_seconds=4.0), seed=0)
+    assert paper.backup(0.5, 2.0, seconds=123.0) == 0.5 + 0.9 * 2.0  # per decision
+    assert timed.backup(0.5, 2.0, seconds=4.0) == pytest.approx(0.5 + 0.9 * 2.0, abs=1e-12)
+    # Twice as long: discounted twice, and the reward counts for both time units.
+    assert timed.backup(0.5, 2.0, seconds=8.0) == pytest.approx(
+        0.5 * (1.0 + 0.9) + 0.9**2 * 2.0, abs=1e-12
+    )
+    # A constant reward r is worth r / (1 - gamma) whatever the durations.
+    assert timed.backup(0.3, 3.0, seconds=1.7) == pytest.approx(3.0, abs=1e-12)
+
+
+def test_replay_backs_up_each_experience_with_its_own_duration():
+    cfg = LearnerConfig(discount_seconds=4.0, replay_rate=1.0)
+    replayed = QLearner(N_FEATURES, N_ACTIONS, cfg, seed=0)
+    by_hand = QLearner(N_FEATURES, N_ACTIONS, cfg, seed=0)
+    x, y = FEATURES[0], FEATURES[1]
+    # One experience of 8 s: learned once, then replayed 8 times (1 replay per second).
+    replayed.learn(x, 2, 0.5, y, np.random.default_rng(0), seconds=8.0)
+    for _ in range(9):
+        by_hand.update(x, 2, 0.5, y, seconds=8.0)
+    for name, value in replayed.state_dict().items():
+        assert torch.equal(value, by_hand.state_dict()[name]), name
+
+
+def test_untried_behaviours_keep_their_initial_value():
+    """With values starting at the largest return, a behaviour never chosen stays worth
+    trying, whatever the tried ones turn out to be worth."""
+    learner = QLearner(N_FEATURES, N_ACTIONS, LearnerConfig(initial_value=10.0), seed=0)
+    start = np.stack([learner.values(FEATURES[s]) for s in range(N_STATES)])
+    assert np.all(np.abs(start - 10.0) < 2.0), start
+    for _ in range(300):
+        learner.update(FEATURES[0], 0, 0.5, FEATURES[0])  # only behaviour 0 is ever tried
+    now = learner.values(FEATURES[0])
+    # Its value is its backup: 0.5 + 0.9 * the best next value, an untried one's.
+    assert now[0] == pytest.approx(0.5 + 0.9 * now[1:].max(), abs=0.1)
+    np.testing.assert_array_equal(now[1:], learner.values(FEATURES[0])[1:])
+    np.testing.assert_array_equal(now[1:], start[0, 1:])
+
+
 def test_td_error_is_target_minus_prediction_and_shrinks():
     cfg = LearnerConfig(updates_per_decision=3)
     learner = QLearner(N_FEATURES, N_ACTIONS, cfg, seed=0)
@@ -165,10 +230,13 @@ def test_boltzmann_is_stable_for_extreme_values():
         ("learning_rate", float("nan")),
         ("discount", 1.0),
         ("discount", -0.1),
+        ("discount_seconds", -1.0),
+        ("discount_seconds", float("inf")),
         ("temperature", 0.0),
         ("temperature", float("inf")),
         ("updates_per_decision", 0),
         ("init_scale", -1.0),
+        ("initial_value", float("nan")),
         ("torch_threads", -1),
     ],
 )

@@ -49,6 +49,14 @@ class LearnerConfig:
     """Discount factor gamma in util(x, a) = R + gamma * max_b Q_b(y). Sourced: the paper sets
     it to the constant 0.9."""
 
+    discount_seconds: float = 0.0
+    """0: the discount applies once per decision, as the paper says. > 0: semi-Markov
+    (Lin 1993's rule for multi-step actions): a behaviour that ran d seconds is discounted
+    by discount ** (d / discount_seconds), and its mean reward weighted by (1 - that) /
+    (1 - discount), so a behaviour of exactly discount_seconds gets the paper's backup,
+    longer ones count for more, and Q keeps the scale reward / (1 - discount). Not the
+    paper's method: a way to set the learner's horizon in simulated time."""
+
     temperature: float = 0.3
     """Boltzmann-Gibbs temperature, in units of Q. Not given in the paper. Q values reach a
     few units (rewards in [-1, 1] summed with discount 0.9), and at 0.1 the learner settled
@@ -63,6 +71,15 @@ class LearnerConfig:
     """Initial weights are uniform in +-init_scale / sqrt(fan_in) (torch's nn.Linear default
     at 1.0), so initial Q values are small and roughly equal and early selection is near
     uniform."""
+
+    initial_value: float = 0.0
+    """Added to every network's output bias at the start: the value an untried behaviour
+    starts from. Rewards lie in [-1, 1], so returns lie within +-1 / (1 - discount). At 0
+    (the paper gives no value) a behaviour that the first decisions happen not to try can
+    be left behind for good: the tried ones rise toward the happy returns (~+10), and at
+    temperature 0.3 one ~10 below is never chosen again (seen in 4 of 20 half-hour runs,
+    which never sought light and starved like wall following alone). The largest return,
+    1 / (1 - discount), makes each behaviour tried until its value is learned."""
 
     replay_size: int = 2000
     """Experiences kept for replay (the most recent ones). Lin (1992), whose Q-learning the
@@ -85,9 +102,15 @@ class LearnerConfig:
         _check_positive("learning_rate", self.learning_rate)
         if not (math.isfinite(self.discount) and 0.0 <= self.discount < 1.0):
             raise ValueError(f"discount must be in [0, 1), got {self.discount!r}")
+        if not (math.isfinite(self.discount_seconds) and self.discount_seconds >= 0.0):
+            raise ValueError(
+                f"discount_seconds must be a finite number >= 0, got {self.discount_seconds!r}"
+            )
         _check_positive("temperature", self.temperature)
         _check_int("updates_per_decision", self.updates_per_decision, minimum=1)
         _check_positive("init_scale", self.init_scale)
+        if not math.isfinite(self.initial_value):
+            raise ValueError(f"initial_value must be a finite number, got {self.initial_value!r}")
         _check_int("replay_size", self.replay_size, minimum=0)
         if not (math.isfinite(self.replay_rate) and self.replay_rate >= 0.0):
             raise ValueError(f"replay_rate must be a finite number >= 0, got {self.replay_rate!r}")
@@ -139,7 +162,7 @@ class QLearner:
         self.w1 = uniform((n_actions, hidden, n_inputs), fan_in=n_inputs)
         self.b1 = uniform((n_actions, hidden), fan_in=n_inputs)
         self.w2 = uniform((n_actions, hidden), fan_in=hidden)
-        self.b2 = uniform((n_actions,), fan_in=hidden)
+        self.b2 = uniform((n_actions,), fan_in=hidden) + cfg.initial_value
         # Network a's parameters as autograd leaves that share storage with the stacked tensors:
         # back-propagation through them, and SGD steps on them, reach network a and no other,
         # while values() runs on the stacked tensors without any autograd bookkeeping.
@@ -153,6 +176,7 @@ class QLearner:
         self._replay_y = np.zeros((size, n_inputs))
         self._replay_a = np.zeros(size, dtype=np.int64)
         self._replay_r = np.zeros(size)
+        self._replay_s = np.zeros(size)
         self._replay_n = 0
         self._replay_due = 0.0
 
@@ -194,13 +218,14 @@ class QLearner:
         Replays accrue at `replay_rate` per simulated second. Returns the new experience's
         TD error before the update.
         """
-        td_error = self.update(x, action, reward, y)
+        td_error = self.update(x, action, reward, y, seconds)
         size = self.cfg.replay_size
         if size == 0:
             return td_error
         slot = self._replay_n % size
         self._replay_x[slot], self._replay_y[slot] = x, y
         self._replay_a[slot], self._replay_r[slot] = action, reward
+        self._replay_s[slot] = seconds
         self._replay_n += 1
         stored = min(self._replay_n, size)
         self._replay_due += self.cfg.replay_rate * seconds
@@ -209,16 +234,27 @@ class QLearner:
         for i in rng.integers(stored, size=count):
             self.update(
                 self._replay_x[i], int(self._replay_a[i]), float(self._replay_r[i]),
-                self._replay_y[i],
+                self._replay_y[i], float(self._replay_s[i]),
             )  # fmt: skip
         return td_error
 
-    def update(self, x: np.ndarray, action: int, reward: float, y: np.ndarray) -> float:
-        """One Q-learning backup on the experience (x, action, reward, y).
+    def backup(self, reward: float, next_value: float, seconds: float) -> float:
+        """The target util(x, a) of an experience: R + gamma * eval(y) per decision, or
+        its semi-Markov form when `discount_seconds` is set (see LearnerConfig)."""
+        gamma, tau = self.cfg.discount, self.cfg.discount_seconds
+        if tau == 0.0:
+            return reward + gamma * next_value
+        g = gamma ** (seconds / tau)
+        return reward * (1.0 - g) / (1.0 - gamma) + g * next_value
 
-        The target R + gamma * max_b Q_b(y) is fixed before learning; then network `action`
-        alone takes `updates_per_decision` SGD steps on 0.5 * (Q_a(x) - target)^2. Returns the
-        TD error target - Q_a(x) before the update.
+    def update(
+        self, x: np.ndarray, action: int, reward: float, y: np.ndarray, seconds: float = 0.0
+    ) -> float:
+        """One Q-learning backup on the experience (x, action, reward, y) that took `seconds`.
+
+        The target (`backup`) is fixed before learning; then network `action` alone takes
+        `updates_per_decision` SGD steps on 0.5 * (Q_a(x) - target)^2. Returns the TD error
+        target - Q_a(x) before the update.
         """
         if not 0 <= action < self.n_actions:
             raise ValueError(f"action must be in [0, {self.n_actions}), got {action!r}")
@@ -226,7 +262,7 @@ class QLearner:
             raise ValueError(f"reward must be finite, got {reward!r}")
         xt = self._as_input(x)
         with torch.no_grad():
-            target = reward + self.cfg.discount * self._q_all(self._as_input(y)).max()
+            target = self.backup(reward, self._q_all(self._as_input(y)).max(), seconds)
 
         net = self._nets[action]
         w1, b1, w2, b2 = net
