@@ -1,61 +1,75 @@
 """The learner learns on the task: emotion reward with emotion-triggered behaviours vs random.
 
-The full comparison (SPEC 6, claim 1) is slow: `pytest -m slow` runs it over five seeds of
-half an hour each, and `emorl sweep --preset paper` over ten. The suite keeps a small real
-version: the same runs, shorter, fewer seeds.
+The comparison (SPEC 6, claim 1) is the `learning` sweep preset. The learner that beats
+random selection is its 'timed-discount' one: the paper's learner with the discount counted
+per 10 simulated seconds and every behaviour's value starting at the largest return. The
+paper's own rule (0.9 per decision, values from 0) does not beat random selection here
+(docs/experiments.md). `pytest -m slow` runs the full comparison over 20 seeds of half an
+hour; the suite keeps a small real version: the same runs, two seeds.
 """
 
 import numpy as np
 import pytest
 
-from emorl.experiments.config import RunConfig, replace
-from emorl.experiments.run import run
+from emorl.experiments import stats
+from emorl.experiments.presets import LEARNING, LEARNING_DURATION
+from emorl.experiments.sweep import SweepConfig, results
 
 
-def condition_runs(tmp_path, selection: str, seeds: int, duration: float) -> list[dict]:
-    out = []
-    for seed in range(seeds):
-        changes = {
-            "mind.controller.selection": selection,
-            "seed": seed,
-            "duration": duration,
-            "record": False,
-            "figures": False,
-            "progress": False,
-            "out": str(tmp_path / f"{selection}-{seed}"),
-        }
-        folder = run(replace(RunConfig(), changes))
-        out.append(__import__("json").loads((folder / "summary.json").read_text()))
-    return out
+def learned_and_random(seeds: int) -> tuple[list[dict], list[dict]]:
+    """Summaries of the timed-discount learner and of random selection, seed by seed."""
+    spec = SweepConfig(
+        grid=("mind.controller.selection=learned,random",),
+        set=(
+            f"duration={LEARNING_DURATION}",
+            *(f"{k}={v}" for k, v in LEARNING["timed-discount"].items()),
+            "record=false",
+            "figures=false",
+        ),
+        seeds=seeds,
+        workers=2,
+        report=False,
+        progress=False,
+    )
+    by = {"selection=learned": [], "selection=random": []}
+    for r in sorted(results(spec), key=lambda r: r["seed"]):
+        assert "summary" in r, r
+        by[r["condition"]].append(r["summary"])
+    return by["selection=learned"], by["selection=random"]
 
 
-def compare(tmp_path, seeds, duration):
-    learned = condition_runs(tmp_path, "learned", seeds, duration)
-    random = condition_runs(tmp_path, "random", seeds, duration)
-    mean = lambda runs, key: float(np.mean([r[key] for r in runs]))  # noqa: E731
-    return {
-        key: (mean(learned, key), mean(random, key))
-        for key in ("deaths_per_hour", "mean_energy", "eaten_per_hour")
-    }
+def column(runs: list[dict], key: str) -> np.ndarray:
+    return np.array([r[key] for r in runs])
+
+
+def test_emotion_learning_dies_less_and_eats_more_than_random_selection():
+    """Small real version: two seeds of half an hour. The learner forages (it eats more
+    than random selection on each seed) and, over both, starves less often."""
+    learned, random = learned_and_random(seeds=2)
+    eaten_l, eaten_r = column(learned, "eaten_per_hour"), column(random, "eaten_per_hour")
+    deaths_l, deaths_r = column(learned, "deaths_per_hour"), column(random, "deaths_per_hour")
+    assert np.all(eaten_l > eaten_r), (eaten_l, eaten_r)
+    assert deaths_l.sum() < deaths_r.sum(), (deaths_l, deaths_r)
 
 
 @pytest.mark.slow
-def test_emotion_learning_beats_random_selection_full(tmp_path):
-    """SPEC 6, claim 1. It does not hold at the current calibration: the learner eats more
-    than random selection but also runs more, and dies as often (docs/experiments.md,
-    "What the learner does differently from random"). Kept as the claim's check."""
-    results = compare(tmp_path, seeds=5, duration=1800.0)
-    (deaths_l, deaths_r), (energy_l, energy_r) = results["deaths_per_hour"], results["mean_energy"]
-    assert deaths_l < deaths_r or energy_l > energy_r, results
+def test_emotion_learning_beats_random_selection_full():
+    """SPEC 6, claim 1, over 20 seeds: fewer deaths, one-sided Welch test at alpha."""
+    learned, random = learned_and_random(seeds=20)
+    deaths_l, deaths_r = column(learned, "deaths_per_hour"), column(random, "deaths_per_hour")
+    test = stats.compare(deaths_l, deaths_r, alternative="less")
+    assert test.p_value < stats.ALPHA, (deaths_l.mean(), deaths_r.mean(), test)
 
 
 def test_on_the_task_the_learner_learns_the_scale_of_its_returns(tmp_path):
-    """Small real version: in five simulated minutes the Q networks leave their initial
+    """In five simulated minutes the default (paper's) Q networks leave their initial
     near-zero values and settle within the range of discounted returns that rewards in
     [-1, 1] allow, with the expected sign of the rewards actually received."""
     import pyarrow.compute as pc
 
     from emorl.experiments import records
+    from emorl.experiments.config import RunConfig, replace
+    from emorl.experiments.run import run
     from emorl.mind.learner import LearnerConfig
 
     bound = 1.0 / (1.0 - LearnerConfig().discount)

@@ -67,3 +67,15 @@ def test_missing_conditions_are_inconclusive_not_guessed(tmp_path):
     row = judge(CLAIMS[1], data, ReportConfig())
     assert row["verdict"] == "inconclusive" and "fewer than 2" in row["why"]
     json.dumps(row)
+
+
+def test_report_shows_the_comparisons_whose_two_conditions_the_sweep_has(tmp_path):
+    rng = np.random.default_rng(2)
+    root = known_sweep(tmp_path, {"emotion": list(rng.normal(6, 0.5, 5)),
+                                  "timed-discount": list(rng.normal(2, 0.5, 5)),
+                                  "random": list(rng.normal(4, 0.5, 5))})  # fmt: skip
+    lines = report(root).read_text().splitlines()
+    claims = [t for t in lines if t.startswith("| 1") or t.startswith("| 2")]
+    assert any("emotion vs random" in t and "not reproduced" in t for t in claims)
+    assert any("timed-discount vs random" in t and "| reproduced" in t for t in claims)
+    assert not any("every-step" in t for t in lines)  # not in this sweep: no row

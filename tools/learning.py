@@ -1,10 +1,12 @@
 """Does the learner learn on the task? Emotion reward with emotion-triggered behaviours vs random.
 
-The full version of tests/test_learning.py's comparison (SPEC 6, claim 1): the default learner
-and uniform random selection over the same seeds, each a whole `emorl run` of `--duration`
-simulated seconds, then per-seed and mean deaths per hour, mean energy and energy eaten per
-hour, with one-sided Welch tests in the claimed direction (fewer deaths, more energy).
-Usage: python tools/learning.py --duration 1800 --seeds 5 --workers 2
+The full version of tests/test_learning.py's comparison (SPEC 6, claim 1): the `learning`
+sweep preset, two learners ('emotion', the paper's discount per decision, and
+'timed-discount') and uniform random selection over the same seeds, each a whole
+`emorl run` of 30 simulated minutes, then per-seed and mean deaths per hour, mean energy and
+energy eaten per hour, with one-sided Welch tests of each learner against random in the
+claimed direction (fewer deaths, more energy, more eaten).
+Usage: python tools/learning.py --seeds 20 --workers 2 [--set KEY=VALUE ...]
 """
 
 from __future__ import annotations
@@ -14,6 +16,7 @@ import argparse
 import numpy as np
 
 from emorl.experiments import stats
+from emorl.experiments.presets import LEARNING
 from emorl.experiments.sweep import SweepConfig, results
 
 METRICS = (
@@ -21,46 +24,57 @@ METRICS = (
     ("mean_energy", "greater"),
     ("eaten_per_hour", "greater"),
 )
-"""Summary metrics compared, each with the direction in which the learner should differ."""
+"""Summary metrics compared, each with the direction in which a learner should differ."""
+
+BASELINE = "random"
+"""The condition every learner is compared with."""
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--duration", type=float, default=1800.0)
-    parser.add_argument("--seeds", type=int, default=5)
+    parser.add_argument("--seeds", type=int, default=10)
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--out", default="", help="sweep folder to keep (default: temporary)")
+    parser.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="a config field for every condition, e.g. duration=3600 (repeatable)",
+    )
     args = parser.parse_args()
     spec = SweepConfig(
         out=args.out,
-        grid=("mind.controller.selection=learned,random",),
-        set=(f"duration={args.duration}", "record=false", "figures=false"),
+        preset="learning",
+        set=("record=false", "figures=false", *args.set),
         seeds=args.seeds,
         workers=args.workers,
         report=False,
     )
-    trials = results(spec)
-    by_condition: dict[str, list[dict]] = {}
-    print(f"{'condition':24} {'seed':>4} {'deaths/h':>9} {'energy':>7} {'eaten/h':>8}")
-    for r in trials:
+    by_condition: dict[str, list[dict]] = {name: [] for name in LEARNING}
+    print(f"{'condition':16} {'seed':>4} {'deaths/h':>9} {'energy':>7} {'eaten/h':>8}")
+    for r in results(spec):
         s = r.get("summary")
         if s is None:
             raise SystemExit(f"{r['condition']} seed {r['seed']} failed: {r['error']}")
-        by_condition.setdefault(r["condition"], []).append(s)
+        by_condition[r["condition"]].append(s)
         print(
-            f"{r['condition']:24} {r['seed']:4d} {s['deaths_per_hour']:9.1f} "
+            f"{r['condition']:16} {r['seed']:4d} {s['deaths_per_hour']:9.1f} "
             f"{s['mean_energy']:7.3f} {s['eaten_per_hour']:8.3f}"
         )
-    learned, random = (by_condition[f"selection={name}"] for name in ("learned", "random"))
-    print()
-    for key, direction in METRICS:
-        a = np.array([s[key] for s in learned])
-        b = np.array([s[key] for s in random])
-        line = f"{key:16} learned {a.mean():7.3f}  random {b.mean():7.3f}"
-        if len(a) > 1 and len(b) > 1:
-            test = stats.compare(a, b, alternative=direction)
-            line += f"  learned {direction} than random: p = {test.p_value:.3f}"
-        print(line)
+    baseline = by_condition[BASELINE]
+    for name, runs in by_condition.items():
+        if name == BASELINE:
+            continue
+        print(f"\n{name} vs {BASELINE}")
+        for key, direction in METRICS:
+            a = np.array([s[key] for s in runs])
+            b = np.array([s[key] for s in baseline])
+            line = f"  {key:16} {name} {a.mean():7.3f}  {BASELINE} {b.mean():7.3f}"
+            if len(a) > 1 and len(b) > 1:
+                test = stats.compare(a, b, alternative=direction)
+                line += f"  {direction} than {BASELINE}: p = {test.p_value:.4f}"
+            print(line)
 
 
 if __name__ == "__main__":

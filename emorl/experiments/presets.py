@@ -37,10 +37,30 @@ PAPER: dict[str, dict[str, Any]] = {
 CALIBRATION = ("arbiter", "random", "avoid-only", "seek-only", "wall-only", "emotion")
 """The conditions that judge the task's calibration (SPEC section 4) and the learner."""
 
+LEARNING_DURATION = 1800.0
+"""Simulated seconds per trial of the learning preset: the learner's lead over random
+selection shows after the first tank of energy, which lasts about 15 minutes."""
+
+LEARNING: dict[str, dict[str, Any]] = {
+    "emotion": PAPER["emotion"],
+    "timed-discount": {
+        "mind.learner.discount_seconds": 10.0,
+        "mind.learner.initial_value": 10.0,
+    },
+    "random": PAPER["random"],
+}
+"""SPEC 6, claim 1, with two learners against random selection. 'emotion' is the default
+mind, as in the paper preset (0.9 per decision, values starting near 0). 'timed-discount'
+discounts 0.9 per 10 simulated seconds, so the learner's horizon (about 100 s) reaches
+the time a fed robot takes to starve, and starts every behaviour's value at the largest
+return (1 / (1 - 0.9)), so a behaviour no early decision happened to try is still tried
+(docs/experiments.md, "A learner that beats random selection")."""
+
 PRESETS: dict[str, dict[str, dict[str, Any]]] = {
     "calibration": {name: PAPER[name] for name in CALIBRATION},
     "paper": {
         name: {"duration": PAPER_DURATION, "curve_window": PAPER_CURVE_WINDOW, **c}
         for name, c in PAPER.items()
     },
+    "learning": {name: {"duration": LEARNING_DURATION, **c} for name, c in LEARNING.items()},
 }

@@ -89,7 +89,11 @@ SUPPORTING = (
           "decisions_per_hour", "less"),
     Claim(0, "The hand-written arbiter beats random selection (task calibration)",
           "arbiter", "random", "deaths_per_hour", "less"),
+    Claim(1, "A learner discounting per 10 s, values starting high, beats random selection",
+          "timed-discount", "random", "deaths_per_hour", "less"),
 )  # fmt: skip
+"""Comparisons beside the claims. A claim or comparison is shown when the sweep has both of
+its conditions (failed trials count: they show as inconclusive)."""
 
 
 def settled(summary: dict[str, Any], metric: str, fraction: float) -> float:
@@ -240,8 +244,8 @@ def report(root: Path, out: Path | None = None, cfg: ReportConfig = ReportConfig
     out = Path(out) if out else root
     data, failed = collect(root, cfg)
     present = set(data) | {f["condition"] for f in failed}
-    rows = [judge(c, data, cfg) for c in CLAIMS if {c.a, c.b} & present]
-    support = [judge(c, data, cfg) for c in SUPPORTING if {c.a, c.b} & present]
+    rows = [judge(c, data, cfg) for c in CLAIMS if {c.a, c.b} <= present]
+    support = [judge(c, data, cfg) for c in SUPPORTING if {c.a, c.b} <= present]
     names = figures(root, data, out / FIGURES) if data else []
 
     condition_rows = []
