@@ -19,6 +19,7 @@ from emorl.experiments.sweep import SweepConfig, results
 def learned_and_random(seeds: int) -> tuple[list[dict], list[dict]]:
     """Summaries of the timed-discount learner and of random selection, seed by seed."""
     spec = SweepConfig(
+        out="",  # a temporary folder
         grid=("mind.controller.selection=learned,random",),
         set=(
             f"duration={LEARNING_DURATION}",
