@@ -77,9 +77,10 @@ class LearnerConfig:
     starts from. Rewards lie in [-1, 1], so returns lie within +-1 / (1 - discount). At 0
     (the paper gives no value) a behaviour that the first decisions happen not to try can
     be left behind for good: the tried ones rise toward the happy returns (~+10), and at
-    temperature 0.3 one ~10 below is never chosen again (seen in 4 of 20 half-hour runs,
-    which never sought light and starved like wall following alone). The largest return,
-    1 / (1 - discount), makes each behaviour tried until its value is learned."""
+    temperature 0.3 one ~10 below is never chosen again (seen in 4 of 20 half-hour runs
+    with discount_seconds=10: they never sought light and starved like wall following).
+    The largest return, 1 / (1 - discount), makes each behaviour tried until its value is
+    learned."""
 
     replay_size: int = 2000
     """Experiences kept for replay (the most recent ones). Lin (1992), whose Q-learning the
