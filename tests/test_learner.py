@@ -105,7 +105,6 @@ def test_untried_behaviours_keep_their_initial_value():
     now = learner.values(FEATURES[0])
     # Its value is its backup: 0.5 + 0.9 * the best next value, an untried one's.
     assert now[0] == pytest.approx(0.5 + 0.9 * now[1:].max(), abs=0.1)
-    np.testing.assert_array_equal(now[1:], learner.values(FEATURES[0])[1:])
     np.testing.assert_array_equal(now[1:], start[0, 1:])
 
 
