@@ -89,7 +89,7 @@ SUPPORTING = (
           "decisions_per_hour", "less"),
     Claim(0, "The hand-written arbiter beats random selection (task calibration)",
           "arbiter", "random", "deaths_per_hour", "less"),
-    Claim(1, "A learner discounting per 10 s, values starting high, beats random selection",
+    Claim(1, "A learner discounting per second, values starting high, beats random selection",
           "timed-discount", "random", "deaths_per_hour", "less"),
 )  # fmt: skip
 """Comparisons beside the claims. A claim or comparison is shown when the sweep has both of
