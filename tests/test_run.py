@@ -10,7 +10,7 @@ import time
 import pytest
 
 from emorl.cli import main
-from emorl.experiments import records
+from emorl.experiments import kernels, records
 from emorl.experiments.config import RunConfig, parse_cli, replace
 from emorl.experiments.run import run
 
@@ -64,6 +64,7 @@ def test_quick_run_writes_a_complete_run_folder(tmp_path):
     assert abs(sum(summary["time_per_emotion"].values()) - 1.0) < 1e-9
     metadata = json.loads((folder / "metadata.json").read_text())
     assert len(metadata["model_sha256"]) == 64 and metadata["seed"] == 0
+    assert metadata["numeric_kernels"] == kernels.fingerprint()
     for name in ("energy_emotions.png", "behaviour_timeline.png", "learning_curve.png"):
         assert (folder / "figures" / name).stat().st_size > 1000
     config = json.loads((folder / "config.json").read_text())

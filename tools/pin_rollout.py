@@ -12,11 +12,14 @@ optimisation must leave the rollout of a seed identical, byte for byte.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import hashlib
 import platform
 import sys
 import tempfile
 from pathlib import Path
+
+from emorl.experiments import kernels
 
 ROOT = Path(__file__).resolve().parents[1]
 PIN_FILE = ROOT / "tests" / "data" / "rollout.sha256"
@@ -53,13 +56,26 @@ def versions() -> str:
     )
 
 
-def read_pin(path: Path = PIN_FILE) -> str:
-    """The pinned digest: the file's one line that is not a # comment."""
-    lines = [line.strip() for line in path.read_text().splitlines()]
-    digests = [line for line in lines if line and not line.startswith("#")]
-    if len(digests) != 1:
-        raise ValueError(f"{path}: expected one digest line, found {len(digests)}")
-    return digests[0]
+@dataclasses.dataclass(frozen=True)
+class Pin:
+    """What the pin file holds: the rollout's digest and the kernels it was made with."""
+
+    rollout: str
+    """SHA-256 of the pinned run's rollout.parquet."""
+    kernels: str
+    """`kernels.fingerprint()` of the machine that made it: the digest holds where it matches."""
+
+
+def read_pin(path: Path = PIN_FILE) -> Pin:
+    """The pin: the file's `kernels` and `rollout` lines (lines starting # are comments)."""
+    fields = {}
+    for line in path.read_text().splitlines():
+        if line.strip() and not line.startswith("#"):
+            key, _, value = line.partition(" ")
+            fields[key] = value.strip()
+    if set(fields) != {"kernels", "rollout"}:
+        raise ValueError(f"{path}: needs a 'kernels' and a 'rollout' line (tools/pin_rollout.py)")
+    return Pin(**fields)
 
 
 def write_pin(digest: str, path: Path = PIN_FILE) -> None:
@@ -67,8 +83,10 @@ def write_pin(digest: str, path: Path = PIN_FILE) -> None:
     path.write_text(
         f"# SHA-256 of rollout.parquet from: emorl run {' '.join(PINNED_ARGS)}\n"
         f"# made with {versions()}\n"
+        f"# numeric kernels: {kernels.describe()}\n"
         "# regenerate with tools/pin_rollout.py, only for a deliberate behaviour change\n"
-        f"{digest}\n"
+        f"kernels {kernels.fingerprint()}\n"
+        f"rollout {digest}\n"
     )
 
 
@@ -79,9 +97,14 @@ def main(argv: list[str] | None = None) -> int:
     with tempfile.TemporaryDirectory() as tmp:
         digest = pinned_rollout_digest(Path(tmp) / "run")
     if args.check:
-        pinned = read_pin()
-        print(f"pinned  {pinned}\nnow     {digest}\n{'same' if pinned == digest else 'DIFFERENT'}")
-        return 0 if pinned == digest else 1
+        pin, here = read_pin(), kernels.fingerprint()
+        print(f"pinned  {pin.rollout}\nnow     {digest}")
+        if here != pin.kernels:
+            print(f"numeric kernels differ (pinned {pin.kernels}, here {here}): this machine")
+            print("rounds differently, so the pinned digest does not apply to it")
+            return 1
+        print("same" if pin.rollout == digest else "DIFFERENT")
+        return 0 if pin.rollout == digest else 1
     write_pin(digest)
     print(f"wrote {PIN_FILE.relative_to(ROOT)}: {digest}")
     return 0

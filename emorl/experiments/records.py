@@ -5,7 +5,7 @@ report read::
 
     runs/x/
         config.json      the full resolved config (written by the caller, `write_json`)
-        metadata.json    versions, model hash, seed (written by the caller, `write_json`)
+        metadata.json    versions, numeric kernels, model hash, seed (the caller, `write_json`)
         status.json      {"state": "running" | "finished" | "failed", "error": ..., "rows": ...}
         rollout/         part-00000.parquet, part-00001.parquet ... while a run is going
         rollout.parquet  the merged rollout, once the run finished

@@ -21,7 +21,7 @@ import numpy as np
 from tqdm import tqdm
 
 import emorl
-from emorl.experiments import records
+from emorl.experiments import kernels, records
 from emorl.experiments.config import RunConfig, to_dict
 from emorl.experiments.summary import Tally, summarize
 from emorl.mind.behaviours import BEHAVIOURS
@@ -69,6 +69,8 @@ def metadata(config: RunConfig, physics) -> dict[str, Any]:
         "torch": importlib.metadata.version("torch"),
         "numpy": np.__version__,
         "python": platform.python_version(),
+        "numeric_kernels": kernels.fingerprint(),
+        "numeric_kernels_about": kernels.describe(),
         "model_sha256": model_hash(physics),
         "seed": config.seed,
         "control_timestep": config.task.control_timestep,
