@@ -6,7 +6,6 @@ import subprocess
 import sys
 from pathlib import Path
 
-import numpy as np
 import pytest
 
 from emorl.experiments import kernels
@@ -23,7 +22,7 @@ def cpu_flags() -> set[str]:
 
 
 AVX2_FMA = platform.machine() == "x86_64" and {"avx2", "fma"} <= cpu_flags()
-OPENBLAS = "openblas" in np.__config__.CONFIG["Build Dependencies"]["blas"].get("name", "")
+OPENBLAS = "openblas" in kernels.describe()
 
 
 def fingerprint_with(**env: str) -> str:

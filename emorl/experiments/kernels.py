@@ -93,6 +93,6 @@ def describe() -> str:
     """The kernels in words, beside the fingerprint: torch's CPU capability and numpy's BLAS."""
     import torch
 
-    blas = np.__config__.CONFIG.get("Build Dependencies", {}).get("blas", {})
+    blas = getattr(np.__config__, "CONFIG", {}).get("Build Dependencies", {}).get("blas", {})
     name = f"{blas.get('name', 'unknown BLAS')} {blas.get('version', '')}".strip()
     return f"torch CPU capability {torch.backends.cpu.get_cpu_capability()}, numpy BLAS {name}"
