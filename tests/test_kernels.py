@@ -45,7 +45,9 @@ def test_the_fingerprint_is_the_same_on_every_call():
     assert fingerprint_with() == first
 
 
-@pytest.mark.skipif(not (AVX2_FMA and OPENBLAS), reason="needs an x86-64 CPU with AVX2 and FMA")
+@pytest.mark.skipif(
+    not (AVX2_FMA and OPENBLAS), reason="needs an x86-64 CPU with AVX2 and FMA, numpy on OpenBLAS"
+)
 def test_the_fingerprint_tells_blas_kernels_with_and_without_fma_apart():
     # OpenBLAS's Haswell kernels use FMA, its Nehalem ones do not: small dots round apart.
     assert fingerprint_with(OPENBLAS_CORETYPE="Haswell") != fingerprint_with(

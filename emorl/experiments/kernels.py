@@ -4,7 +4,7 @@ The same config and seed give the same rollout, bit for bit, on one machine. Acr
 machines the bytes also depend on kernels that libraries pick at run time for the CPU:
 numpy's small `dot`s go to OpenBLAS, whose kernel depends on the CPU family (with and
 without FMA they round differently), and torch runs its DEFAULT, AVX2 or AVX512 kernels.
-On this project's reference machine, forcing `OPENBLAS_CORETYPE=Nehalem` or
+On an x86-64 CPU with AVX2 and FMA, forcing `OPENBLAS_CORETYPE=Nehalem` or
 `ATEN_CPU_CAPABILITY=default` changes the pinned rollout's digest (docs/performance.md).
 
 `fingerprint()` runs each kind of operation the simulation does on fixed inputs and hashes
