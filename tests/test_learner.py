@@ -81,6 +81,16 @@ def test_semi_markov_backup_is_the_papers_for_one_time_unit_and_scales_with_time
     assert timed.backup(0.3, 3.0, seconds=1.7) == pytest.approx(3.0, abs=1e-12)
 
 
+def test_a_timed_learner_refuses_an_experience_without_its_duration():
+    timed = QLearner(N_FEATURES, N_ACTIONS, LearnerConfig(discount_seconds=4.0), seed=0)
+    before = timed.state_dict()
+    for seconds in (0.0, -1.0, float("nan")):
+        with pytest.raises(ValueError, match="duration"):
+            timed.update(FEATURES[0], 0, 0.5, FEATURES[1], seconds)
+    for name, value in timed.state_dict().items():
+        assert torch.equal(value, before[name]), name  # nothing was learned
+
+
 def test_replay_backs_up_each_experience_with_its_own_duration():
     cfg = LearnerConfig(discount_seconds=4.0, replay_rate=1.0)
     replayed = QLearner(N_FEATURES, N_ACTIONS, cfg, seed=0)

@@ -261,6 +261,11 @@ class QLearner:
             raise ValueError(f"action must be in [0, {self.n_actions}), got {action!r}")
         if not math.isfinite(reward):
             raise ValueError(f"reward must be finite, got {reward!r}")
+        if self.cfg.discount_seconds > 0.0 and not (math.isfinite(seconds) and seconds > 0.0):
+            raise ValueError(
+                f"seconds = {seconds!r}: with discount_seconds set, pass the experience's "
+                f"duration (finite, > 0)"
+            )
         xt = self._as_input(x)
         with torch.no_grad():
             target = self.backup(reward, self._q_all(self._as_input(y)).max(), seconds)
