@@ -41,7 +41,7 @@ def fingerprint_with(**env: str) -> str:
 def test_the_fingerprint_is_the_same_on_every_call():
     first = kernels.fingerprint()
     assert len(first) == kernels.FINGERPRINT_CHARS and int(first, 16) >= 0
-    assert kernels.fingerprint() == first
+    assert kernels.fingerprint.__wrapped__() == first  # computed again, not the cached one
     assert fingerprint_with() == first
 
 

@@ -15,9 +15,11 @@ rollout's bytes differ before anyone looks for a bug.
 
 from __future__ import annotations
 
+import functools
 import hashlib
 
 import numpy as np
+import torch
 
 PROBE_SEED = 20_260_101
 """Seed of the probes' fixed inputs (any fixed number: it names the probe set)."""
@@ -60,8 +62,6 @@ def _numpy_probes(rng: np.random.RandomState) -> list[np.ndarray]:
 def _torch_probes(rng: np.random.RandomState) -> list[np.ndarray]:
     """torch as the learner uses it: float64 linear layers, tanh, their gradients, and
     its seeded uniform draws."""
-    import torch
-
     dtype = torch.float64
 
     def tensor(*shape: int) -> torch.Tensor:
@@ -80,8 +80,11 @@ def _torch_probes(rng: np.random.RandomState) -> list[np.ndarray]:
     return [t.detach().numpy() for t in results]
 
 
+@functools.cache
 def fingerprint() -> str:
-    """A short hash of the bits this machine's numeric kernels give on fixed inputs."""
+    """A short hash of the bits this machine's numeric kernels give on fixed inputs.
+
+    Libraries pick their kernels when they load, so a process computes it once."""
     rng = np.random.RandomState(PROBE_SEED)
     digest = hashlib.sha256()
     for result in (*_numpy_probes(rng), *_torch_probes(rng)):
@@ -91,8 +94,6 @@ def fingerprint() -> str:
 
 def describe() -> str:
     """The kernels in words, beside the fingerprint: torch's CPU capability and numpy's BLAS."""
-    import torch
-
     blas = getattr(np.__config__, "CONFIG", {}).get("Build Dependencies", {}).get("blas", {})
     name = f"{blas.get('name', 'unknown BLAS')} {blas.get('version', '')}".strip()
     return f"torch CPU capability {torch.backends.cpu.get_cpu_capability()}, numpy BLAS {name}"
