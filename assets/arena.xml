@@ -3,10 +3,12 @@
   no lamp is visible from everywhere, with three food lamps. It includes the
   robot (khepera.xml); the robot file describes only the robot.
 
-  Geom groups: 0 = floor and walls, 1 = lamps, 2 = robot. Light-occlusion rays
-  see groups 0 and 1 only. Lamps are named lamp0, lamp1, ...; each has a solid
-  cylinder geom (the robot bumps into it) and a light (the food's glow), whose
-  position, intensity (diffuse) and attenuation the light proxy reads.
+  Geom groups: 0 = floor and walls, 1 = lamps, 2 and 3 = the robot's visual and
+  collision geoms. Light-occlusion rays see groups 0 and 1 only. Lamps are named
+  lamp0, lamp1, ...; each has a solid cylinder geom (the robot bumps into it) and a
+  light (the food's glow), whose position, intensity (diffuse) and attenuation the
+  light proxy reads. emorl adds one contact sensor per wall and lamp (the chassis
+  touching it) when it loads this file, so that every reading is a sensor.
 -->
 <mujoco model="emorl arena">
   <include file="khepera.xml"/>

@@ -14,23 +14,40 @@
 
   <default>
     <default class="khepera">
-      <!-- Robot geoms are group 2: the light-occlusion rays skip this group. -->
-      <geom group="2" contype="1" conaffinity="1"/>
+      <!-- Each part states its shape once; its nested classes give the two roles, Menagerie
+           style: visual geoms (group 2) are drawn and never collide or weigh, collision geoms
+           (group 3) collide and carry the mass. emorl.world.khepera names the groups; light
+           occlusion rays see only the walls and floor (0) and the lamps (1). -->
       <default class="chassis">
-        <geom type="cylinder" size="0.0275 0.015" rgba="0.15 0.45 0.2 1" mass="0.058"
-              friction="0.3 0.005 0.0001"/>
+        <geom type="cylinder" size="0.0275 0.015" pos="0 0 0.0105"/>
+        <default class="chassis_visual">
+          <geom group="2" contype="0" conaffinity="0" mass="0" rgba="0.15 0.45 0.2 1"/>
+        </default>
+        <default class="chassis_collision">
+          <geom group="3" mass="0.058" friction="0.3 0.005 0.0001"/>
+        </default>
       </default>
       <default class="wheel">
         <!-- Rubber tyres: high friction. Armature keeps the tiny wheels stable. -->
-        <geom type="cylinder" size="0.0075 0.0015" euler="90 0 0" rgba="0.1 0.1 0.1 1"
-              mass="0.004" friction="1.0 0.005 0.0001"/>
+        <geom type="cylinder" size="0.0075 0.0015" euler="90 0 0"/>
         <joint type="hinge" axis="0 1 0" armature="2e-6" damping="1e-7"/>
+        <default class="wheel_visual">
+          <geom group="2" contype="0" conaffinity="0" mass="0" rgba="0.1 0.1 0.1 1"/>
+        </default>
+        <default class="wheel_collision">
+          <geom group="3" mass="0.004" friction="1.0 0.005 0.0001"/>
+        </default>
       </default>
       <default class="caster">
-        <!-- Frictionless, non-dragging ball casters: condim 1 with priority 1 makes the
-             caster's frictionless contact win over the floor's friction. -->
-        <geom type="sphere" size="0.003" condim="1" priority="1" mass="0.001"
-              rgba="0.7 0.7 0.7 1"/>
+        <geom type="sphere" size="0.003"/>
+        <default class="caster_visual">
+          <geom group="2" contype="0" conaffinity="0" mass="0" rgba="0.7 0.7 0.7 1"/>
+        </default>
+        <default class="caster_collision">
+          <!-- Frictionless, non-dragging ball casters: condim 1 with priority 1 makes the
+               caster's frictionless contact win over the floor's friction. -->
+          <geom group="3" condim="1" priority="1" mass="0.001"/>
+        </default>
       </default>
       <default class="sensor">
         <!-- Centre ray of an IR emitter/receiver; also the light sensor's axis. -->
@@ -70,25 +87,33 @@
     <!-- Khepera Simulator light formula, for comparison runs:
          range (m), half-angle (deg), angle factor, depth (counts), dark, bright. -->
     <numeric name="light_simulator" data="0.25 60 1.5 450 500 50"/>
+    <!-- Spacing (m) of the grid on which each lamp's shadows are cast once, by MuJoCo's ray
+         casts in the plane of the light sensors; the proxy interpolates between its points. -->
+    <numeric name="light_shadow_grid" data="0.002"/>
   </custom>
 
   <worldbody>
     <body name="khepera" childclass="khepera" pos="0 0 0.0075">
       <freejoint name="root"/>
-      <geom name="chassis" class="chassis" pos="0 0 0.0105"/>
+      <geom name="chassis" class="chassis_collision"/>
+      <geom name="chassis_visual" class="chassis_visual"/>
       <!-- The bumper: a site around the chassis rim; its touch sensor sums the contact
            normal forces on the body (pain), not those of the casters on the floor. -->
       <site name="bumper" type="cylinder" size="0.0285 0.0155" pos="0 0 0.0105" group="5"
             rgba="1 1 0 0.1"/>
-      <geom name="caster_front" class="caster" pos="0.02 0 -0.0042"/>
-      <geom name="caster_rear" class="caster" pos="-0.02 0 -0.0042"/>
+      <geom name="caster_front" class="caster_collision" pos="0.02 0 -0.0042"/>
+      <geom name="caster_rear" class="caster_collision" pos="-0.02 0 -0.0042"/>
+      <geom class="caster_visual" pos="0.02 0 -0.0042"/>
+      <geom class="caster_visual" pos="-0.02 0 -0.0042"/>
       <body name="left_wheel" pos="0 0.0265 0">
         <joint name="left_wheel" class="wheel"/>
-        <geom name="left_wheel" class="wheel"/>
+        <geom name="left_wheel" class="wheel_collision"/>
+        <geom class="wheel_visual"/>
       </body>
       <body name="right_wheel" pos="0 -0.0265 0">
         <joint name="right_wheel" class="wheel"/>
-        <geom name="right_wheel" class="wheel"/>
+        <geom name="right_wheel" class="wheel_collision"/>
+        <geom class="wheel_visual"/>
       </body>
       <site name="ir0" class="sensor" pos="0.0095 0.0230 0.007" zaxis="0.0000 1.0000 0"/>
       <site name="ir0_left" class="ray" pos="0.0095 0.0230 0.007" zaxis="-0.2588 0.9659 0"/>
@@ -150,5 +175,32 @@
     <rangefinder name="ir7" site="ir7"/>
     <rangefinder name="ir7_left" site="ir7_left"/>
     <rangefinder name="ir7_right" site="ir7_right"/>
+    <!-- Where the robot is and where each light sensor looks: MuJoCo has no light sensor,
+         so the emitted-light proxy reads these frames (evaluated once per control step, in
+         C, like every reading here). -->
+    <framepos name="body_pos" objtype="xbody" objname="khepera"/>
+    <framequat name="body_quat" objtype="xbody" objname="khepera"/>
+    <framepos name="light0_pos" objtype="site" objname="ir0"/>
+    <framezaxis name="light0_axis" objtype="site" objname="ir0"/>
+    <framepos name="light1_pos" objtype="site" objname="ir1"/>
+    <framezaxis name="light1_axis" objtype="site" objname="ir1"/>
+    <framepos name="light2_pos" objtype="site" objname="ir2"/>
+    <framezaxis name="light2_axis" objtype="site" objname="ir2"/>
+    <framepos name="light3_pos" objtype="site" objname="ir3"/>
+    <framezaxis name="light3_axis" objtype="site" objname="ir3"/>
+    <framepos name="light4_pos" objtype="site" objname="ir4"/>
+    <framezaxis name="light4_axis" objtype="site" objname="ir4"/>
+    <framepos name="light5_pos" objtype="site" objname="ir5"/>
+    <framezaxis name="light5_axis" objtype="site" objname="ir5"/>
+    <framepos name="light6_pos" objtype="site" objname="ir6"/>
+    <framezaxis name="light6_axis" objtype="site" objname="ir6"/>
+    <framepos name="light7_pos" objtype="site" objname="ir7"/>
+    <framezaxis name="light7_axis" objtype="site" objname="ir7"/>
   </sensor>
+
+  <keyframe>
+    <!-- At rest on the floor: the frame one wheel radius up, level, wheels at zero. Poses
+         are this keyframe moved to (x, y) and turned to a heading. -->
+    <key name="home" qpos="0 0 0.0075 1 0 0 0 0 0"/>
+  </keyframe>
 </mujoco>

@@ -12,14 +12,17 @@ from pathlib import Path
 
 import tyro
 
+from emorl.experiments import folders
 from emorl.experiments.config import RunConfig, parse_cli, replace
 
 USAGE = """usage: emorl COMMAND [options]
 
 commands:
   run      one headless run of the task under the mind; writes a run folder
-  sweep    conditions x seeds in parallel (local processes, serial or Ray), then a report
+  sweep    conditions x seeds in batches, in parallel (local processes, serial or Ray),
+           then a report
   report   the claims report (Markdown, HTML, figures) of a sweep folder
+  figures  draw the figures of a run folder, or of every finished trial of a sweep
   view     browse a run or sweep folder in a web viewer (viser)
 
 `emorl COMMAND --help` lists the options of a command."""
@@ -71,9 +74,28 @@ def report_command(args: list[str]) -> None:
     if "--out" in args:
         out = Path(args[args.index("--out") + 1])
     root = Path(args[0])
-    if not (root / "sweep.json").is_file():
+    if not (root / folders.SWEEP_FILE).is_file():
         raise ValueError(f"{root}: not a sweep folder (no sweep.json); run emorl sweep first")
     print(f"report: {report(root, out)}")
+
+
+def figures_command(args: list[str]) -> None:
+    from emorl.experiments.figures import draw
+    from emorl.experiments.results import load_results
+
+    if len(args) != 1 or args[0] in ("-h", "--help"):
+        print("usage: emorl figures RUN_OR_SWEEP_FOLDER")
+        return
+    root = Path(args[0])
+    if (root / folders.SWEEP_FILE).is_file():
+        runs = [root / r["folder"] for r in load_results(root) if "summary" in r]
+    elif (root / folders.SUMMARY_FILE).is_file():
+        runs = [root]
+    else:
+        raise ValueError(f"{root}: neither a finished run folder nor a sweep folder")
+    for folder in runs:
+        draw(folder)
+    print(f"figures of {len(runs)} run(s) drawn")
 
 
 def view_command(args: list[str]) -> None:
@@ -86,6 +108,7 @@ COMMANDS = {
     "run": run_command,
     "sweep": sweep_command,
     "report": report_command,
+    "figures": figures_command,
     "view": view_command,
 }
 
@@ -98,9 +121,11 @@ def main(argv: list[str] | None = None) -> None:
     command, rest = argv[0], argv[1:]
     if command not in COMMANDS:
         sys.exit(f"emorl: unknown command {command!r}; choose one of: {', '.join(COMMANDS)}")
+    from emorl.experiments.run import TrialFailed
+
     try:
         COMMANDS[command](rest)
-    except (ValueError, OSError) as err:  # bad input: one line, nothing written is lost
+    except (ValueError, OSError, TrialFailed) as err:  # one line, nothing written is lost
         message = " ".join(str(err).split()) or type(err).__name__
         sys.exit(f"emorl {command}: {message}")
 

@@ -2,43 +2,48 @@
 
 import numpy as np
 
-from emorl.mind.behaviours import BEHAVIOURS, BehaviourConfig, Behaviours
+from emorl.mind.behaviours import AVOID, SEEK, WALL, BehaviourConfig, Behaviours
 from emorl.world.task import make_environment
-
-AVOID, SEEK, WALL = (BEHAVIOURS.index(b) for b in ("avoid", "seek", "wall"))
 
 
 def setup(seed: int = 0):
     env = make_environment(seed=seed)
     env.reset()
-    task = env.task
+    rules = env.task.rules
     behaviours = Behaviours(
-        BehaviourConfig(),
-        task.sensor_angles,
-        task.full_speed,
-        task.ir_max,
-        task.light_dark,
-        task.light_bright,
+        [BehaviourConfig()],
+        rules.sensor_angles,
+        rules.full_speed,
+        rules.ir.max_counts,
+        rules.light.dark,
+        rules.light.bright,
     )
     return env, behaviours
 
 
+def batch(obs: dict) -> dict:
+    """What the behaviours read of one robot's dm_env observation, as a batch of one."""
+    return {"ir": obs["ir"][None], "light": obs["light"][None]}
+
+
 def drive(env, behaviours, behaviour, seconds, place=None):
     """Run one behaviour; returns the observations and the collisions it caused."""
+    rules = env.task.rules
     if place is not None:
         env.physics.place_robot(*place)
-        env.task._touching = env.physics.touching()
+        rules._touching = rules.layout.touching(env.physics.rows)
     obs = env.step(np.zeros(2)).observation
-    start = env.task.counters.collisions
+    start = int(rules.counters.collisions[0])
     trace = []
-    for _ in range(round(seconds / env.task.dt)):
-        obs = env.step(behaviours.act(behaviour, obs)).observation
+    for _ in range(round(seconds / rules.dt)):
+        command = behaviours.act(np.array([behaviour]), batch(obs))[0]
+        obs = env.step(command).observation
         trace.append((env.physics.pose(), obs))
-    return trace, env.task.counters.collisions - start
+    return trace, int(rules.counters.collisions[0]) - start
 
 
 def lamp_xy(env, i):
-    return env.physics.lamp_positions()[i, :2]
+    return env.physics.arena.lamp_positions()[i, :2]
 
 
 def test_seek_light_reaches_a_visible_lamp():
@@ -49,13 +54,13 @@ def test_seek_light_reaches_a_visible_lamp():
         trace, _ = drive(env, b, SEEK, 8.0, place=(lx, ly + 0.2, -np.pi / 2 + offset))
         closest = min(np.hypot(p[0] - lx, p[1] - ly) for p, _ in trace)
         assert closest < 0.017 + 0.0275 + 0.005, f"seek got no closer than {closest:.3f} m"
-        assert env.task.counters.bumps >= 1
+        assert env.task.rules.counters.bumps[0] >= 1
 
 
 def test_seek_light_stays_still_in_the_dark():
     env, b = setup()
-    dark = np.full(8, env.task.light_dark)
-    assert np.array_equal(b.seek(dark, np.zeros(8)), np.zeros(2))
+    dark = np.full((1, 8), env.task.rules.light.dark)
+    assert np.array_equal(b.seek({"light": dark, "ir": np.zeros((1, 8))}), np.zeros((1, 2)))
 
 
 def test_avoid_backs_off_a_wall():
@@ -73,7 +78,7 @@ def test_avoid_backs_off_a_wall():
 
 def test_avoid_stays_still_with_nothing_near():
     env, b = setup()
-    assert np.array_equal(b.avoid(np.full(8, 3.0)), np.zeros(2))
+    assert np.array_equal(b.avoid({"ir": np.full((1, 8), 3.0)}), np.zeros((1, 2)))
 
 
 def test_wall_following_keeps_a_distance_without_crashing_in_most_starts():
@@ -92,4 +97,27 @@ def test_wall_following_keeps_a_distance_without_crashing_in_most_starts():
 
 def test_wall_following_goes_full_speed_with_no_wall_in_sight():
     env, b = setup()
-    assert np.array_equal(b.wall(np.zeros(8)), np.full(2, env.task.full_speed))
+    full = np.full((1, 2), env.task.rules.full_speed)
+    assert np.array_equal(b.wall({"ir": np.zeros((1, 8))}), full)
+
+
+def test_each_robot_runs_its_own_behaviour_with_its_own_gains():
+    """Robots of one batch, each in its own behaviour and config, get the commands they get
+    alone."""
+    env, _ = setup()
+    rules = env.task.rules
+    configs = [BehaviourConfig(), BehaviourConfig(seek_turn=2.0, wall_speed=0.5),
+               BehaviourConfig(avoid_speed=0.2)]  # fmt: skip
+    facts = (rules.sensor_angles, rules.full_speed, rules.ir.max_counts, rules.light.dark,
+             rules.light.bright)  # fmt: skip
+    together = Behaviours(configs, *facts)
+    alone = [Behaviours([cfg], *facts) for cfg in configs]
+    rng = np.random.default_rng(3)
+    for _ in range(200):
+        obs = {"ir": rng.uniform(0, 1023, (3, 8)) * (rng.random((3, 1)) < 0.7),
+               "light": rng.uniform(50, 500, (3, 8))}  # fmt: skip
+        chosen = rng.integers(0, 3, 3)
+        commands = together.act(chosen, obs)
+        for k, behaviours in enumerate(alone):
+            one = {key: value[k : k + 1] for key, value in obs.items()}
+            assert np.array_equal(commands[k], behaviours.act(chosen[k : k + 1], one)[0])

@@ -1,7 +1,9 @@
 """The emotion model alone: each rule of SPEC 5.2 (and the paper) as its own test.
 
 The robot is faked: synthetic observations go through Sensations, or synthetic sensations go
-straight into EmotionModel. No physics.
+straight into EmotionModel. No physics. Most tests drive one robot (a batch of one, through
+`One`); the last ones check that robots of one batch, with different configs, each get
+what they would get alone.
 """
 
 from __future__ import annotations
@@ -51,21 +53,48 @@ def _obs(
     light: float = 450.0,
     ir: float = 50.0,
 ) -> dict[str, np.ndarray]:
-    """One step's observation of a robot driving straight along x."""
+    """One step's observation of a robot driving straight along x (a batch of one)."""
     return {
         "energy": np.array([energy]),
         "contact_force": np.array([force]),
-        "wheel_commands": np.array([speed, speed]),
+        "wheel_commands": np.array([[speed, speed]]),
         "eating": np.array([eating]),
         "odour": np.array([odour]),
-        "light": np.full(8, light),
-        "ir": np.full(8, ir),
-        "odometry": np.array([x, 0.0, 0.0]),
+        "light": np.full((1, 8), light),
+        "ir": np.full((1, 8), ir),
+        "odometry": np.array([[x, 0.0, 0.0]]),
     }
 
 
+class OneSensations(Sensations):
+    """Sensations of one robot: a batch of one, read back as one robot's vector."""
+
+    def __init__(self, cfg: SensationConfig, ranges: BodyRanges, dt: float):
+        super().__init__([cfg], [ranges], dt)
+
+    def update(self, obs):
+        return super().update(obs)[0]
+
+    def reset_restlessness(self, robots=True):
+        super().reset_restlessness(np.array([robots]))
+
+
+class OneEmotions(EmotionModel):
+    """The emotion model of one robot: a batch of one, read back as one robot's state."""
+
+    def __init__(self, cfg: EmotionConfig, dt: float):
+        super().__init__([cfg], dt)
+
+    def step(self, sensations):
+        state = super().step(np.asarray(sensations)[None])
+        return EmotionState(
+            state.feelings[0], state.hormones[0], state.intensities[0],
+            int(state.dominant[0]), float(state.reward[0]),
+        )  # fmt: skip
+
+
 def _mind(dt: float = DT, cfg: EmotionConfig | None = None) -> tuple[Sensations, EmotionModel]:
-    return Sensations(SensationConfig(), RANGES, dt), EmotionModel(cfg or EmotionConfig(), dt)
+    return OneSensations(SensationConfig(), RANGES, dt), OneEmotions(cfg or EmotionConfig(), dt)
 
 
 def _run(
@@ -95,7 +124,7 @@ def _feed(model: EmotionModel, sensations: np.ndarray, steps: int) -> list[Emoti
 
 def _pain_pulse(cfg: EmotionConfig, after_s: float = 20.0) -> list[EmotionState]:
     """States from the step of a one-step pain pulse on, given to a settled, cruising robot."""
-    model = EmotionModel(cfg, DT)
+    model = OneEmotions(cfg, DT)
     before = _feed(model, CRUISING, round(10.0 / DT))
     assert before[-1].dominant == HAPPINESS  # The pulse lands on a happy robot.
     pulse = CRUISING.copy()
@@ -222,7 +251,7 @@ def test_moving_away_ends_anger():
 
 
 def test_without_hormones_feelings_equal_sensations():
-    model = EmotionModel(EmotionConfig(hormone_gain=0.0), DT)
+    model = OneEmotions(EmotionConfig(hormone_gain=0.0), DT)
     rng = np.random.default_rng(0)
     for s in rng.uniform(0.0, 1.0, size=(500, len(SENSATIONS))):
         state = model.step(s)
@@ -232,7 +261,7 @@ def test_without_hormones_feelings_equal_sensations():
 
 def test_state_follows_the_equations():
     cfg = EmotionConfig()
-    model = EmotionModel(cfg, DT)
+    model = OneEmotions(cfg, DT)
     deps, biases = np.array(cfg.dependencies), np.array(cfg.biases)
     rng = np.random.default_rng(1)
     # Slowly varying random sensations, so that every emotion gets its turn.
@@ -325,9 +354,9 @@ def test_invalid_body_ranges_and_dt_raise():
     with pytest.raises(ValueError, match="full_speed"):
         BodyRanges(**{**good, "full_speed": math.nan})
     with pytest.raises(ValueError, match="dt"):
-        EmotionModel(EmotionConfig(), -0.02)
+        EmotionModel([EmotionConfig()], -0.02)
     with pytest.raises(ValueError, match="dt"):
-        Sensations(SensationConfig(), RANGES, 0.0)
+        Sensations([SensationConfig()], [RANGES], 0.0)
 
 
 def test_table_shows_every_emotion_and_feeling():
@@ -383,7 +412,7 @@ def test_malformed_file_gives_one_line_error(tmp_path, text, problem):
 
 
 def test_sensations_map_body_ranges():
-    sensations = Sensations(SensationConfig(), RANGES, DT)
+    sensations = OneSensations(SensationConfig(), RANGES, DT)
     s = sensations.update(
         _obs(x=0.0, energy=0.25, speed=0.0, eating=0.04, odour=0.3, light=275.0, ir=511.5)
     )
@@ -398,7 +427,7 @@ def test_sensations_map_body_ranges():
 
 def test_pain_saturates_with_force_and_decays_with_its_time_constant():
     cfg = SensationConfig()
-    sensations = Sensations(cfg, RANGES, DT)
+    sensations = OneSensations(cfg, RANGES, DT)
     peak = sensations.update(_obs(x=0.0, force=0.5))[PAIN]
     assert peak == pytest.approx(1.0 - math.exp(-0.5 / cfg.pain_force_scale))
     assert 0.99 < sensations.update(_obs(x=0.0, force=50.0))[PAIN] <= 1.0
@@ -411,7 +440,7 @@ def test_pain_saturates_with_force_and_decays_with_its_time_constant():
 
 def test_restlessness_needs_a_whole_still_window():
     cfg = SensationConfig()
-    sensations = Sensations(cfg, RANGES, DT)
+    sensations = OneSensations(cfg, RANGES, DT)
     restless = SENSATIONS.index("restlessness")
     # Wiggling 4 mm back and forth is staying in place.
     wiggle = [0.004 * (k % 2) for k in range(round(7.0 / DT))]
@@ -426,8 +455,45 @@ def test_restlessness_needs_a_whole_still_window():
 
 def test_temperature_lags_motor_usage():
     cfg = SensationConfig()
-    sensations = Sensations(cfg, RANGES, DT)
+    sensations = OneSensations(cfg, RANGES, DT)
     temperature = SENSATIONS.index("temperature")
     for k in range(round(cfg.temperature_time_constant / DT)):
         value = sensations.update(_obs(x=0.1 * k, speed=-10.0))[temperature]
     assert value == pytest.approx(1.0 - math.exp(-1.0))
+
+
+# Batches
+
+
+def test_each_robot_of_a_batch_follows_its_own_config():
+    """Robots with different tables, thresholds and hormones share one EmotionModel step;
+    each gets, bit for bit, the states it gets alone."""
+    configs = [
+        EmotionConfig(),
+        EmotionConfig(hormone_gain=0.0),
+        EmotionConfig(selection_threshold=0.7, hormone_fall_time=1.0),
+        EmotionConfig(biases=(0.3, -0.2, -0.2, -0.1)),
+    ]
+    rng = np.random.default_rng(2)
+    walk = np.clip(np.cumsum(rng.normal(0.0, 0.05, size=(400, 4, len(SENSATIONS))), 0), 0, 1)
+    batch = EmotionModel(configs, DT)
+    alone = [OneEmotions(cfg, DT) for cfg in configs]
+    for s in walk:
+        together = batch.step(s)
+        for b, model in enumerate(alone):
+            single = model.step(s[b])
+            assert np.array_equal(together.feelings[b], single.feelings)
+            assert np.array_equal(together.intensities[b], single.intensities)
+            assert together.dominant[b] == single.dominant and together.reward[b] == single.reward
+
+
+def test_each_robot_of_a_batch_senses_with_its_own_config():
+    configs = [SensationConfig(), SensationConfig(pain_decay_time=0.1, stillness_distance=0.02)]
+    batch = Sensations(configs, [RANGES, RANGES], DT)
+    alone = [OneSensations(cfg, RANGES, DT) for cfg in configs]
+    for k in range(round(6.0 / DT)):
+        single = [_obs(x=0.003 * (k % 5), force=0.4 * (k % 97 == 0)) for _ in configs]
+        joined = {key: np.concatenate([o[key] for o in single]) for key in single[0]}
+        together = batch.update(joined)
+        for b, sensations in enumerate(alone):
+            assert np.array_equal(together[b], sensations.update(single[b]))

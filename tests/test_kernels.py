@@ -1,28 +1,15 @@
 """The numeric-kernel fingerprint: stable on one machine, different where kernels round apart."""
 
 import os
-import platform
 import subprocess
 import sys
-from pathlib import Path
 
 import pytest
 
 from emorl.experiments import kernels
 
-
-def cpu_flags() -> set[str]:
-    cpuinfo = Path("/proc/cpuinfo")
-    if not cpuinfo.is_file():
-        return set()
-    for line in cpuinfo.read_text().splitlines():
-        if line.startswith("flags"):
-            return set(line.split(":", 1)[1].split())
-    return set()
-
-
-AVX2_FMA = platform.machine() == "x86_64" and {"avx2", "fma"} <= cpu_flags()
-OPENBLAS = "openblas" in kernels.describe()
+AVX512 = "X86_V4" in kernels.describe()
+"""numpy dispatches to its AVX512 kernels here, so the AVX2 ones can be forced instead."""
 
 
 def fingerprint_with(**env: str) -> str:
@@ -39,29 +26,21 @@ def fingerprint_with(**env: str) -> str:
 
 
 def test_the_fingerprint_is_the_same_on_every_call():
-    first = kernels.fingerprint()
-    assert len(first) == kernels.FINGERPRINT_CHARS and int(first, 16) >= 0
-    assert kernels.fingerprint.__wrapped__() == first  # computed again, not the cached one
-    assert fingerprint_with() == first
+    first = kernels.fingerprint.__wrapped__()
+    assert kernels.fingerprint.__wrapped__() == first
+    assert kernels.fingerprint() == first
+    assert len(first) == kernels.FINGERPRINT_CHARS
+    assert fingerprint_with() == first  # and in a fresh process
 
 
-@pytest.mark.skipif(
-    not (AVX2_FMA and OPENBLAS), reason="needs an x86-64 CPU with AVX2 and FMA, numpy on OpenBLAS"
-)
-def test_the_fingerprint_tells_blas_kernels_with_and_without_fma_apart():
-    # OpenBLAS's Haswell kernels use FMA, its Nehalem ones do not: small dots round apart.
-    assert fingerprint_with(OPENBLAS_CORETYPE="Haswell") != fingerprint_with(
-        OPENBLAS_CORETYPE="Nehalem"
-    )
+@pytest.mark.skipif(not AVX512, reason="needs a CPU on which numpy runs its AVX512 kernels")
+def test_the_fingerprint_tells_numpy_simd_kernels_apart():
+    """numpy's AVX512 and AVX2 transcendental kernels round differently (so does the pinned
+    rollout, docs/performance.md): the fingerprint must say so."""
+    avx2 = fingerprint_with(NPY_DISABLE_CPU_FEATURES="AVX512_SPR AVX512_ICL X86_V4")
+    assert avx2 != kernels.fingerprint()
 
 
-@pytest.mark.skipif(not AVX2_FMA, reason="needs an x86-64 CPU with AVX2 and FMA")
-def test_the_fingerprint_tells_torch_cpu_capabilities_apart():
-    assert fingerprint_with(ATEN_CPU_CAPABILITY="default") != fingerprint_with(
-        ATEN_CPU_CAPABILITY="avx2"
-    )
-
-
-def test_the_description_names_torch_and_numpy_kernels():
-    about = kernels.describe()
-    assert "torch CPU capability" in about and "numpy BLAS" in about
+def test_the_description_names_numpy_simd_and_mujoco():
+    text = kernels.describe()
+    assert "numpy" in text and "mujoco" in text

@@ -1,4 +1,9 @@
-"""Tests of the Q-learning associative memory and the Boltzmann-Gibbs behaviour selector."""
+"""Tests of the Q-learning associative memory and the Boltzmann-Gibbs behaviour selector.
+
+Most tests train one robot's learner (`One`: a batch of one, read back as one robot); the
+last ones check that the robots of a batch learn as they would alone, and that the same
+code trains on torch tensors.
+"""
 
 import dataclasses
 
@@ -6,7 +11,7 @@ import numpy as np
 import pytest
 import torch
 
-from emorl.mind.learner import LearnerConfig, QLearner, boltzmann_probabilities
+from emorl.mind.learner import LearnerConfig, QLearner, boltzmann_probabilities, learner_random
 
 # A small deterministic MDP: 3 states seen through 8 feature values in [0, 1] (like feelings),
 # 3 actions. NEXT[s, a] is the state reached, REWARD[s, a] the reward; within each state the
@@ -15,6 +20,41 @@ N_STATES, N_ACTIONS, N_FEATURES = 3, 3, 8
 NEXT = np.array([[1, 2, 0], [2, 0, 1], [0, 1, 2]])
 REWARD = np.array([[0.0, -0.5, 1.0], [1.0, 0.0, -1.0], [-0.5, 0.5, 0.0]])
 FEATURES = np.random.default_rng(123).uniform(0.0, 1.0, size=(N_STATES, N_FEATURES))
+
+
+class One:
+    """The learner of one robot: every call a batch of one."""
+
+    def __init__(self, n_inputs, n_actions, cfg, seed, xp=None):
+        extra = {} if xp is None else {"xp": xp}
+        self.batch = QLearner([cfg], n_inputs, n_actions, learner_random([seed]), **extra)
+        self.w1 = self.batch.w1
+
+    def values(self, x):
+        return self.batch.values(np.array([0]), np.asarray(x)[None])[0]
+
+    def _experience(self, x, action, reward, y, seconds):
+        return (np.array([0]), np.asarray(x)[None], np.array([action]), np.array([reward]),
+                np.asarray(y)[None], np.array([seconds]))  # fmt: skip
+
+    def update(self, x, action, reward, y, seconds=0.0):
+        return float(self.batch.update(*self._experience(x, action, reward, y, seconds))[0])
+
+    def learn(self, x, action, reward, y, seconds):
+        return float(self.batch.learn(*self._experience(x, action, reward, y, seconds))[0])
+
+    def backup(self, reward, next_value, seconds):
+        args = np.array([reward]), np.array([next_value]), np.array([seconds])
+        return float(self.batch.backup(np.array([0]), *args)[0])
+
+    def select(self, q, rng):
+        return int(self.batch.select(np.array([0]), np.asarray(q)[None], rng.random(1))[0])
+
+    def state_dict(self):
+        return {name: value[0] for name, value in self.batch.state_dict().items()}
+
+    def load_state_dict(self, state):
+        self.batch.load_state_dict({name: value[None] for name, value in state.items()})
 
 
 def optimal_q(discount: float) -> np.ndarray:
@@ -35,7 +75,7 @@ def train(learner: QLearner, n_updates: int, seed: int) -> None:
 
 def test_q_values_converge_to_value_iteration():
     cfg = LearnerConfig()
-    learner = QLearner(N_FEATURES, N_ACTIONS, cfg, seed=0)
+    learner = One(N_FEATURES, N_ACTIONS, cfg, seed=0)
     train(learner, n_updates=4000, seed=1)
 
     q_star = optimal_q(cfg.discount)
@@ -50,7 +90,7 @@ DURATION = np.array([[1.0, 4.0, 2.0], [8.0, 1.0, 3.0], [2.0, 6.0, 1.0]])
 
 def test_semi_markov_q_values_converge_to_their_value_iteration():
     cfg = LearnerConfig(discount_seconds=3.0)
-    learner = QLearner(N_FEATURES, N_ACTIONS, cfg, seed=0)
+    learner = One(N_FEATURES, N_ACTIONS, cfg, seed=0)
     rng = np.random.default_rng(1)
     for _ in range(4000):
         s, a = rng.integers(N_STATES), rng.integers(N_ACTIONS)
@@ -69,8 +109,8 @@ def test_semi_markov_q_values_converge_to_their_value_iteration():
 
 
 def test_semi_markov_backup_is_the_papers_for_one_time_unit_and_scales_with_time():
-    paper = QLearner(N_FEATURES, N_ACTIONS, LearnerConfig(), seed=0)
-    timed = QLearner(N_FEATURES, N_ACTIONS, LearnerConfig(discount_seconds=4.0), seed=0)
+    paper = One(N_FEATURES, N_ACTIONS, LearnerConfig(), seed=0)
+    timed = One(N_FEATURES, N_ACTIONS, LearnerConfig(discount_seconds=4.0), seed=0)
     assert paper.backup(0.5, 2.0, seconds=123.0) == 0.5 + 0.9 * 2.0  # per decision
     assert timed.backup(0.5, 2.0, seconds=4.0) == pytest.approx(0.5 + 0.9 * 2.0, abs=1e-12)
     # Twice as long: discounted twice, and the reward counts for both time units.
@@ -82,32 +122,32 @@ def test_semi_markov_backup_is_the_papers_for_one_time_unit_and_scales_with_time
 
 
 def test_a_timed_learner_refuses_an_experience_without_its_duration():
-    timed = QLearner(N_FEATURES, N_ACTIONS, LearnerConfig(discount_seconds=4.0), seed=0)
+    timed = One(N_FEATURES, N_ACTIONS, LearnerConfig(discount_seconds=4.0), seed=0)
     before = timed.state_dict()
     for seconds in (0.0, -1.0, float("nan")):
         with pytest.raises(ValueError, match="duration"):
             timed.update(FEATURES[0], 0, 0.5, FEATURES[1], seconds)
     for name, value in timed.state_dict().items():
-        assert torch.equal(value, before[name]), name  # nothing was learned
+        assert np.array_equal(value, before[name]), name  # nothing was learned
 
 
 def test_replay_backs_up_each_experience_with_its_own_duration():
     cfg = LearnerConfig(discount_seconds=4.0, replay_rate=1.0)
-    replayed = QLearner(N_FEATURES, N_ACTIONS, cfg, seed=0)
-    by_hand = QLearner(N_FEATURES, N_ACTIONS, cfg, seed=0)
+    replayed = One(N_FEATURES, N_ACTIONS, cfg, seed=0)
+    by_hand = One(N_FEATURES, N_ACTIONS, cfg, seed=0)
     x, y = FEATURES[0], FEATURES[1]
     # One experience of 8 s: learned once, then replayed 8 times (1 replay per second).
-    replayed.learn(x, 2, 0.5, y, np.random.default_rng(0), seconds=8.0)
+    replayed.learn(x, 2, 0.5, y, seconds=8.0)
     for _ in range(9):
         by_hand.update(x, 2, 0.5, y, seconds=8.0)
     for name, value in replayed.state_dict().items():
-        assert torch.equal(value, by_hand.state_dict()[name]), name
+        assert np.array_equal(value, by_hand.state_dict()[name]), name
 
 
 def test_untried_behaviours_keep_their_initial_value():
     """With values starting at the largest return, a behaviour never chosen stays worth
     trying, whatever the tried ones turn out to be worth."""
-    learner = QLearner(N_FEATURES, N_ACTIONS, LearnerConfig(initial_value=10.0), seed=0)
+    learner = One(N_FEATURES, N_ACTIONS, LearnerConfig(initial_value=10.0), seed=0)
     start = np.stack([learner.values(FEATURES[s]) for s in range(N_STATES)])
     assert np.all(np.abs(start - 10.0) < 2.0), start
     for _ in range(300):
@@ -120,7 +160,7 @@ def test_untried_behaviours_keep_their_initial_value():
 
 def test_td_error_is_target_minus_prediction_and_shrinks():
     cfg = LearnerConfig(updates_per_decision=3)
-    learner = QLearner(N_FEATURES, N_ACTIONS, cfg, seed=0)
+    learner = One(N_FEATURES, N_ACTIONS, cfg, seed=0)
     x, y, a, r = FEATURES[0], FEATURES[1], 2, 0.7
     target = r + cfg.discount * learner.values(y).max()
     prediction = learner.values(x)[a]
@@ -132,12 +172,14 @@ def test_td_error_is_target_minus_prediction_and_shrinks():
 
 def test_update_is_one_sgd_step_on_the_squared_td_error():
     cfg = LearnerConfig()
-    learner = QLearner(N_FEATURES, N_ACTIONS, cfg, seed=3)
+    learner = One(N_FEATURES, N_ACTIONS, cfg, seed=3)
     x, y, a, r = FEATURES[2], FEATURES[0], 1, -0.4
     before = learner.state_dict()
 
-    # Independent reference: autograd on the explicit loss 0.5 * (Q_a(x) - target)^2.
-    w1, b1, w2, b2 = (before[k][a].clone().requires_grad_() for k in ("w1", "b1", "w2", "b2"))
+    # Independent reference: torch's autograd on the explicit loss 0.5 * (Q_a(x) - target)^2.
+    w1, b1, w2, b2 = (
+        torch.tensor(before[k][a], requires_grad=True) for k in ("w1", "b1", "w2", "b2")
+    )
     xt = torch.from_numpy(x)
     target = r + cfg.discount * learner.values(y).max()
     q = torch.tanh(w1 @ xt + b1) @ w2 + b2
@@ -146,41 +188,41 @@ def test_update_is_one_sgd_step_on_the_squared_td_error():
     learner.update(x, a, r, y)
     after = learner.state_dict()
     for name, p in zip(("w1", "b1", "w2", "b2"), (w1, b1, w2, b2), strict=True):
-        expected = p.detach() - cfg.learning_rate * p.grad
-        torch.testing.assert_close(after[name][a], expected, rtol=0.0, atol=1e-12)
+        expected = (p.detach() - cfg.learning_rate * p.grad).numpy()
+        np.testing.assert_allclose(after[name][a], expected, rtol=0.0, atol=1e-12)
 
 
 def test_only_the_chosen_network_changes():
-    learner = QLearner(N_FEATURES, N_ACTIONS, LearnerConfig(), seed=0)
+    learner = One(N_FEATURES, N_ACTIONS, LearnerConfig(), seed=0)
     before = learner.state_dict()
     learner.update(FEATURES[0], 1, 1.0, FEATURES[1])
     after = learner.state_dict()
     for name in before:
-        assert not torch.equal(before[name][1], after[name][1]), name
+        assert not np.array_equal(before[name][1], after[name][1]), name
         for other in (0, 2):
-            assert torch.equal(before[name][other], after[name][other]), (name, other)
+            assert np.array_equal(before[name][other], after[name][other]), (name, other)
 
 
 def test_same_seed_is_bit_identical_and_different_seed_differs():
     cfg = LearnerConfig()
-    a = QLearner(N_FEATURES, N_ACTIONS, cfg, seed=7)
-    b = QLearner(N_FEATURES, N_ACTIONS, cfg, seed=7)
-    c = QLearner(N_FEATURES, N_ACTIONS, cfg, seed=8)
-    assert not torch.equal(a.state_dict()["w1"], c.state_dict()["w1"])
+    a = One(N_FEATURES, N_ACTIONS, cfg, seed=7)
+    b = One(N_FEATURES, N_ACTIONS, cfg, seed=7)
+    c = One(N_FEATURES, N_ACTIONS, cfg, seed=8)
+    assert not np.array_equal(a.state_dict()["w1"], c.state_dict()["w1"])
 
     train(a, n_updates=200, seed=5)
     train(b, n_updates=200, seed=5)
     for name, value in a.state_dict().items():
-        assert torch.equal(value, b.state_dict()[name]), name
+        assert np.array_equal(value, b.state_dict()[name]), name
     for s in range(N_STATES):
         np.testing.assert_array_equal(a.values(FEATURES[s]), b.values(FEATURES[s]))
 
 
 def test_state_dict_round_trip():
     cfg = LearnerConfig()
-    trained = QLearner(N_FEATURES, N_ACTIONS, cfg, seed=0)
+    trained = One(N_FEATURES, N_ACTIONS, cfg, seed=0)
     train(trained, n_updates=100, seed=2)
-    fresh = QLearner(N_FEATURES, N_ACTIONS, cfg, seed=1)
+    fresh = One(N_FEATURES, N_ACTIONS, cfg, seed=1)
     fresh.load_state_dict(trained.state_dict())
     np.testing.assert_array_equal(fresh.values(FEATURES[0]), trained.values(FEATURES[0]))
     # Updates after loading must reach the loaded networks (the per-network views stay tied).
@@ -188,22 +230,25 @@ def test_state_dict_round_trip():
     train(fresh, n_updates=10, seed=3)
     np.testing.assert_array_equal(fresh.values(FEATURES[1]), trained.values(FEATURES[1]))
 
-    wrong = QLearner(N_FEATURES + 1, N_ACTIONS, cfg, seed=0).state_dict()
+    wrong = One(N_FEATURES + 1, N_ACTIONS, cfg, seed=0).state_dict()
     with pytest.raises(ValueError, match="w1"):
         fresh.load_state_dict(wrong)
 
 
-def test_torch_threads_is_applied():
+def test_torch_threads_is_applied_to_a_learner_on_torch():
+    import array_api_compat.torch as xp
+
     previous = torch.get_num_threads()
     try:
-        QLearner(N_FEATURES, N_ACTIONS, LearnerConfig(torch_threads=1), seed=0)
+        torch.set_num_threads(2)
+        One(N_FEATURES, N_ACTIONS, LearnerConfig(torch_threads=1), seed=0, xp=xp)
         assert torch.get_num_threads() == 1
     finally:
         torch.set_num_threads(previous)
 
 
 def test_boltzmann_frequencies_match_softmax():
-    learner = QLearner(N_FEATURES, N_ACTIONS, LearnerConfig(temperature=0.1), seed=0)
+    learner = One(N_FEATURES, N_ACTIONS, LearnerConfig(temperature=0.1), seed=0)
     q = np.array([0.0, 0.1, 0.25])
     p = np.exp(q / 0.1) / np.exp(q / 0.1).sum()
     rng = np.random.default_rng(0)
@@ -215,8 +260,8 @@ def test_boltzmann_frequencies_match_softmax():
 
 def test_lower_temperature_is_greedier():
     q = np.array([0.0, 0.1, 0.25])
-    hot = QLearner(N_FEATURES, N_ACTIONS, LearnerConfig(temperature=0.2), seed=0)
-    cold = QLearner(N_FEATURES, N_ACTIONS, LearnerConfig(temperature=0.02), seed=0)
+    hot = One(N_FEATURES, N_ACTIONS, LearnerConfig(temperature=0.2), seed=0)
+    cold = One(N_FEATURES, N_ACTIONS, LearnerConfig(temperature=0.02), seed=0)
     rng = np.random.default_rng(1)
     hot_best = np.mean([hot.select(q, rng) == 2 for _ in range(2000)])
     cold_best = np.mean([cold.select(q, rng) == 2 for _ in range(2000)])
@@ -255,7 +300,7 @@ def test_invalid_config_names_the_field(field, value):
 
 
 def test_invalid_inputs_are_refused():
-    learner = QLearner(N_FEATURES, N_ACTIONS, LearnerConfig(), seed=0)
+    learner = One(N_FEATURES, N_ACTIONS, LearnerConfig(), seed=0)
     with pytest.raises(ValueError, match="shape"):
         learner.values(np.zeros(N_FEATURES + 1))
     with pytest.raises(ValueError, match="action"):
@@ -263,4 +308,55 @@ def test_invalid_inputs_are_refused():
     with pytest.raises(ValueError, match="reward"):
         learner.update(FEATURES[0], 0, float("nan"), FEATURES[1])
     with pytest.raises(ValueError, match="n_actions"):
-        QLearner(N_FEATURES, 0, LearnerConfig(), seed=0)
+        One(N_FEATURES, 0, LearnerConfig(), seed=0)
+
+
+# Batches
+
+
+def test_robots_of_a_batch_learn_as_they_would_alone():
+    """Robots with different learning rates, discounts and replay rates, deciding at
+    different steps, each end with the weights they reach alone, bit for bit."""
+    configs = [
+        LearnerConfig(),
+        LearnerConfig(learning_rate=0.05, replay_rate=5.0),
+        LearnerConfig(discount_seconds=10.0, initial_value=10.0),
+    ]
+    seeds = [3, 4, 5]
+    together = QLearner(configs, N_FEATURES, N_ACTIONS, learner_random(seeds))
+    alone = [
+        One(N_FEATURES, N_ACTIONS, cfg, seed) for cfg, seed in zip(configs, seeds, strict=True)
+    ]
+    rng = np.random.default_rng(4)
+    for _ in range(100):
+        deciding = np.flatnonzero(rng.random(3) < 0.6)
+        if not deciding.size:
+            continue
+        s, a = (
+            rng.integers(N_STATES, size=len(deciding)),
+            rng.integers(N_ACTIONS, size=len(deciding)),
+        )
+        seconds = rng.uniform(0.5, 5.0, len(deciding))
+        td = together.learn(deciding, FEATURES[s], a, REWARD[s, a], FEATURES[NEXT[s, a]], seconds)
+        for k, b in enumerate(deciding):
+            one = alone[b].learn(FEATURES[s[k]], int(a[k]), float(REWARD[s[k], a[k]]),
+                                 FEATURES[NEXT[s[k], a[k]]], float(seconds[k]))  # fmt: skip
+            assert td[k] == one
+    for b, one in enumerate(alone):
+        for name, value in one.state_dict().items():
+            assert np.array_equal(together.state_dict()[name][b], value), (b, name)
+
+
+def test_the_same_learner_trains_on_torch_tensors():
+    """The networks are written against the array API: on torch they learn the same values
+    (to rounding: torch's tanh and numpy's may differ in the last bit)."""
+    import array_api_compat.torch as xp
+
+    on_numpy = One(N_FEATURES, N_ACTIONS, LearnerConfig(), seed=0)
+    on_torch = One(N_FEATURES, N_ACTIONS, LearnerConfig(), seed=0, xp=xp)
+    assert isinstance(on_torch.w1, torch.Tensor)
+    train(on_numpy, n_updates=500, seed=1)
+    train(on_torch, n_updates=500, seed=1)
+    for s in range(N_STATES):
+        np.testing.assert_allclose(on_torch.values(FEATURES[s]), on_numpy.values(FEATURES[s]),
+                                   rtol=0.0, atol=1e-9)  # fmt: skip

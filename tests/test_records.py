@@ -14,11 +14,9 @@ import pytest
 
 import emorl
 from emorl.experiments import records
+from emorl.experiments.folders import PARTS_DIR, ROLLOUT_FILE, STATUS_FILE
 from emorl.experiments.records import (
-    PARTS_DIR,
-    ROLLOUT_FILE,
-    STATUS_FILE,
-    RolloutSchemaError,
+    Column,
     RolloutWriter,
     RunFolderError,
     column_block,
@@ -30,100 +28,112 @@ from emorl.experiments.records import (
     write_json,
 )
 
-EMOTIONS = ("happiness", "sadness", "fear", "anger")
+MOODS = ("happiness", "sadness", "fear", "anger")
 IR_SENSORS = 8
 CHUNK = 10
+RUNS = 2
+"""Runs per writer: every test writes a batch, each run into its own folder."""
+SCHEMA = [
+    Column("step", "int64"),
+    Column("time", "float64"),
+    Column("energy", "float64"),
+    Column("decision", "bool"),
+    Column("dominant", "string", categories=MOODS),
+    Column("ir", "float64", tuple(str(i) for i in range(IR_SENSORS))),
+    Column("lamps", "bool", ("0", "1", "2")),
+]
 
 
-def make_row(step: int) -> dict:
-    """A control-step row with every kind of value the simulator records."""
+def make_values(step: int) -> dict:
+    """One control step of every run: each kind of value the simulator records."""
     rng = np.random.default_rng(step)
     return {
-        "time": step * 0.02,
         "step": step,
-        "energy": float(rng.uniform()),
-        "hunger": np.float32(rng.uniform()),
-        "behaviour": np.int32(step % 3),
-        "dominant": EMOTIONS[step % len(EMOTIONS)],
-        "decision": step % 5 == 0,
-        "ir": rng.uniform(size=IR_SENSORS),
-        "q": rng.normal(size=3).astype(np.float32),
-        "lamps": np.array([step % 2 == 0, True, False]),
+        "time": step * 0.02,
+        "energy": rng.uniform(size=RUNS),
+        "decision": np.array([step % 5 == 0, step % 3 == 0]),
+        "dominant": np.array([step % len(MOODS), (step + 1) % len(MOODS)]),
+        "ir": rng.uniform(size=(RUNS, IR_SENSORS)),
+        "lamps": np.array([[step % 2 == 0, True, False], [False, step % 2 == 1, True]]),
     }
 
 
-def write_rows(folder: Path, n: int, chunk_rows: int = CHUNK) -> RolloutWriter:
+def folders(tmp_path: Path, name: str = "run") -> list[Path]:
+    return [create_run_folder(tmp_path / f"{name}{i}") for i in range(RUNS)]
+
+
+def write_rows(paths: list[Path], n: int, chunk_rows: int = CHUNK) -> RolloutWriter:
     """Append n rows and leave the writer open, as a crashed run would."""
-    writer = RolloutWriter(folder, chunk_rows=chunk_rows)
+    writer = RolloutWriter(paths, [SCHEMA] * len(paths), chunk_rows)
     for step in range(n):
-        writer.append(make_row(step))
+        writer.append(make_values(step))
     return writer
 
 
-def finished_run(folder: Path, n: int) -> Path:
-    create_run_folder(folder)
-    with RolloutWriter(folder, chunk_rows=CHUNK) as writer:
-        for step in range(n):
-            writer.append(make_row(step))
-    return folder
+def finished_runs(tmp_path: Path, n: int, name: str = "run") -> list[Path]:
+    paths = folders(tmp_path, name)
+    write_rows(paths, n).close_all()
+    return paths
 
 
-def assert_rows_match(table: pa.Table, steps: range) -> None:
-    expected = [make_row(step) for step in steps]
+def assert_rows_match(table: pa.Table, run: int, steps: range) -> None:
+    expected = [make_values(step) for step in steps]
     assert table.num_rows == len(expected)
-    for key in ("time", "step", "energy", "hunger", "behaviour", "decision"):
-        values = table.column(key).to_numpy()
-        np.testing.assert_array_equal(values, [row[key] for row in expected])
-    assert table.column("dominant").to_pylist() == [row["dominant"] for row in expected]
-    for key in ("ir", "q", "lamps"):
-        np.testing.assert_array_equal(column_block(table, key), [row[key] for row in expected])
+    np.testing.assert_array_equal(table.column("step").to_numpy(), list(steps))
+    np.testing.assert_array_equal(table.column("time").to_numpy(), [v["time"] for v in expected])
+    for key in ("energy", "decision"):
+        np.testing.assert_array_equal(table.column(key).to_numpy(), [v[key][run] for v in expected])
+    moods = [MOODS[v["dominant"][run]] for v in expected]
+    assert table.column("dominant").to_pylist() == moods
+    for key in ("ir", "lamps"):
+        np.testing.assert_array_equal(column_block(table, key), [v[key][run] for v in expected])
 
 
 def test_round_trip_keeps_values_and_dtypes(tmp_path):
-    folder = finished_run(tmp_path / "run", 25)
-    table = load_rollout(folder)
-
-    assert_rows_match(table, range(25))
-    schema = table.schema
-    assert schema.field("time").type == pa.float64()
+    paths = finished_runs(tmp_path, 25)
+    for run, folder in enumerate(paths):
+        table = load_rollout(folder)
+        assert_rows_match(table, run, range(25))
+        assert table.schema == records.arrow_schema(SCHEMA)
+        assert records.schema_problem(table.schema, SCHEMA) is None
+    schema = load_rollout(paths[0]).schema
     assert schema.field("step").type == pa.int64()
-    assert schema.field("hunger").type == pa.float32()
-    assert schema.field("behaviour").type == pa.int32()
     assert schema.field("dominant").type == pa.string()
     assert schema.field("decision").type == pa.bool_()
     assert schema.field("ir_7").type == pa.float64()
-    assert schema.field("q_0").type == pa.float32()
     assert schema.field("lamps_2").type == pa.bool_()
-    assert table.column_names[:8] == list(make_row(0))[:7] + ["ir_0"]  # first-row order
-    assert column_block(table, "ir").shape == (25, IR_SENSORS)
-    assert column_block(table, "ir").dtype == np.float64
+    assert column_block(load_rollout(paths[1]), "ir").shape == (25, IR_SENSORS)
+
+
+def test_a_rollout_unlike_the_declared_schema_is_named():
+    table = pa.table({"step": pa.array([1.5]), "time": pa.array([0.0])})
+    assert records.schema_problem(table.schema, SCHEMA[:2]) == (
+        "has column 'step' of type double, expected int64"
+    )
+    assert "lacks columns ['energy'" in records.schema_problem(table.schema, SCHEMA)
 
 
 def test_unclosed_writer_leaves_complete_chunks(tmp_path):
-    folder = create_run_folder(tmp_path / "run")
-    write_rows(folder, 35)  # never closed: the last 5 rows were still in memory
+    paths = folders(tmp_path)
+    write_rows(paths, 35)  # never closed: the last 5 rows were still in memory
 
-    assert_rows_match(load_rollout(folder), range(30))
-    status = read_status(folder)
-    assert status["state"] == "running"
-    assert status["rows"] == 30
-    assert not run_is_finished(folder)
+    for run, folder in enumerate(paths):
+        assert_rows_match(load_rollout(folder), run, range(30))
+        status = read_status(folder)
+        assert status["state"] == "running"
+        assert status["rows"] == 30
+        assert not run_is_finished(folder)
 
 
 def test_killed_process_leaves_complete_chunks(tmp_path):
-    folder = tmp_path / "run"
     child = textwrap.dedent(
         f"""
         import os, sys
         from pathlib import Path
         sys.path.insert(0, {str(Path(__file__).parent)!r})
-        from test_records import make_row
-        from emorl.experiments.records import RolloutWriter, create_run_folder
+        from test_records import folders, write_rows
 
-        folder = create_run_folder(Path(sys.argv[1]))
-        writer = RolloutWriter(folder, chunk_rows={CHUNK})
-        for step in range(35):
-            writer.append(make_row(step))
+        write_rows(folders(Path(sys.argv[1])), 35)
         os._exit(1)
         """
     )
@@ -133,61 +143,100 @@ def test_killed_process_leaves_complete_chunks(tmp_path):
         "PYTHONPATH": os.pathsep.join([str(repo_root), os.environ.get("PYTHONPATH", "")]),
     }
     done = subprocess.run(
-        [sys.executable, "-c", child, str(folder)], env=env, capture_output=True, text=True
+        [sys.executable, "-c", child, str(tmp_path)], env=env, capture_output=True, text=True
     )
     assert done.returncode == 1, done.stderr
 
-    assert_rows_match(load_rollout(folder), range(30))
-    assert read_status(folder)["state"] == "running"
-    assert not run_is_finished(folder)
-    assert not any(name.endswith(".tmp") for name in os.listdir(folder / PARTS_DIR))
+    for run in range(RUNS):
+        folder = tmp_path / f"run{run}"
+        assert_rows_match(load_rollout(folder), run, range(30))
+        assert read_status(folder)["state"] == "running"
+        assert not run_is_finished(folder)
+        assert not any(name.endswith(".tmp") for name in os.listdir(folder / PARTS_DIR))
 
 
-def test_exception_in_context_marks_failed_and_keeps_rows(tmp_path):
-    folder = create_run_folder(tmp_path / "run")
-    with pytest.raises(RuntimeError, match="physics blew up"), RolloutWriter(folder, CHUNK) as w:
-        for step in range(15):
-            w.append(make_row(step))
-        raise RuntimeError("physics blew up")
+def test_a_failed_run_keeps_its_rows_and_its_companion_goes_on(tmp_path):
+    paths = folders(tmp_path)
+    writer = write_rows(paths, 15)
+    writer.close(0, finished=False, error="physics blew up")
+    for step in range(15, 22):
+        writer.append(make_values(step))
+    writer.close_all()
 
-    status = read_status(folder)
-    assert status["state"] == "failed"
-    assert status["error"] == "RuntimeError: physics blew up"
-    assert status["rows"] == 15
-    assert not (folder / ROLLOUT_FILE).exists()
-    assert_rows_match(load_rollout(folder), range(15))
-    assert not run_is_finished(folder)
+    status = read_status(paths[0])
+    assert status == {"state": "failed", "error": "physics blew up", "rows": 15}
+    assert not (paths[0] / ROLLOUT_FILE).exists()
+    assert_rows_match(load_rollout(paths[0]), 0, range(15))
+    assert not run_is_finished(paths[0])
+    assert read_status(paths[1]) == {"state": "finished", "error": None, "rows": 22}
+    assert_rows_match(load_rollout(paths[1]), 1, range(22))
+
+
+def test_failing_every_run_marks_them_failed_and_keeps_rows(tmp_path):
+    paths = folders(tmp_path)
+    write_rows(paths, 15).close_all(finished=False, error="RuntimeError: stop")
+    for run, folder in enumerate(paths):
+        assert read_status(folder) == {"state": "failed", "error": "RuntimeError: stop", "rows": 15}
+        assert_rows_match(load_rollout(folder), run, range(15))
 
 
 def test_finished_run_has_one_merged_rollout(tmp_path):
-    folder = finished_run(tmp_path / "run", 35)
-
-    assert (folder / ROLLOUT_FILE).is_file()
-    assert not (folder / PARTS_DIR).exists()
-    assert read_status(folder) == {"state": "finished", "error": None, "rows": 35}
-    assert run_is_finished(folder)
-    assert_rows_match(load_rollout(folder), range(35))
+    for run, folder in enumerate(finished_runs(tmp_path, 35)):
+        assert (folder / ROLLOUT_FILE).is_file()
+        assert not (folder / PARTS_DIR).exists()
+        assert read_status(folder) == {"state": "finished", "error": None, "rows": 35}
+        assert run_is_finished(folder)
+        assert_rows_match(load_rollout(folder), run, range(35))
 
 
 def test_same_rows_give_byte_identical_rollouts(tmp_path):
-    first = finished_run(tmp_path / "a", 35)
-    second = finished_run(tmp_path / "b", 35)
-
-    assert (first / ROLLOUT_FILE).read_bytes() == (second / ROLLOUT_FILE).read_bytes()
+    first, second = finished_runs(tmp_path, 35, "a"), finished_runs(tmp_path, 35, "b")
+    for a, b in zip(first, second, strict=True):
+        assert (a / ROLLOUT_FILE).read_bytes() == (b / ROLLOUT_FILE).read_bytes()
 
 
 def test_merge_writes_fixed_size_row_groups(tmp_path, monkeypatch):
     monkeypatch.setattr(records, "MERGED_ROW_GROUP_ROWS", 16)
-    folder = finished_run(tmp_path / "run", 35)
+    folder = finished_runs(tmp_path, 35)[0]
 
     metadata = pq.ParquetFile(folder / ROLLOUT_FILE).metadata
     sizes = [metadata.row_group(i).num_rows for i in range(metadata.num_row_groups)]
     assert sizes == [16, 16, 3]
-    assert_rows_match(load_rollout(folder), range(35))
+    assert_rows_match(load_rollout(folder), 0, range(35))
+
+
+def test_failed_flush_is_retried_without_losing_or_doubling_rows(tmp_path, monkeypatch):
+    paths = folders(tmp_path)
+    writer = write_rows(paths, 9)
+    write_part = records._write_part
+
+    def disk_full_for_the_second(path, table):
+        if path.parts[-3] == paths[1].name:
+            raise OSError(28, "No space left on device")
+        write_part(path, table)
+
+    monkeypatch.setattr(records, "_write_part", disk_full_for_the_second)
+    with pytest.raises(OSError, match="No space left"):
+        writer.append(make_values(9))  # the 10th row fills the chunk; the second run's fails
+    monkeypatch.setattr(records, "_write_part", write_part)
+    for step in range(10, 12):
+        writer.append(make_values(step))
+    writer.close_all()
+
+    for run, folder in enumerate(paths):
+        assert_rows_match(load_rollout(folder), run, range(12))
+
+
+def test_a_row_without_the_schema_columns_is_refused(tmp_path):
+    writer = RolloutWriter(folders(tmp_path), [SCHEMA] * RUNS, CHUNK)
+    values = make_values(0)
+    del values["energy"]
+    with pytest.raises(ValueError, match=r"lacks \['energy'\]"):
+        writer.append({**values, "extra": 1.0})
 
 
 def test_create_run_folder_refuses_existing_folder(tmp_path):
-    folder = finished_run(tmp_path / "run", 12)
+    folder = finished_runs(tmp_path, 12)[0]
     before = {path: path.read_bytes() for path in folder.rglob("*") if path.is_file()}
 
     with pytest.raises(RunFolderError, match="already exists; pass --overwrite") as error:
@@ -198,7 +247,7 @@ def test_create_run_folder_refuses_existing_folder(tmp_path):
 
 
 def test_create_run_folder_overwrites_a_run_folder(tmp_path):
-    folder = finished_run(tmp_path / "run", 12)
+    folder = finished_runs(tmp_path, 12)[0]
     write_json(folder / "summary.json", {"food_eaten": 3})
 
     create_run_folder(folder, overwrite=True)
@@ -227,85 +276,29 @@ def test_create_run_folder_accepts_a_new_or_empty_folder(tmp_path):
         assert read_status(folder)["state"] == "running"
 
 
-def test_schema_change_raises_and_loses_nothing(tmp_path):
-    folder = create_run_folder(tmp_path / "run")
-    writer = write_rows(folder, 15)
-    bad_rows = {
-        "lacks keys ['energy']": {k: v for k, v in make_row(15).items() if k != "energy"},
-        "has new keys ['extra']": {**make_row(15), "extra": 1.0},
-        "has 'ir' = a float64 array of shape (7,)": {**make_row(15), "ir": np.zeros(7)},
-        "has 'ir' = a float32 array": {**make_row(15), "ir": np.zeros(8, np.float32)},
-        "has 'step' = 2.5": {**make_row(15), "step": 2.5},
-        "has 'energy' = 'hungry'": {**make_row(15), "energy": "hungry"},
-        "has 'dominant' = 3": {**make_row(15), "dominant": 3},
-    }
-    for problem, row in bad_rows.items():
-        with pytest.raises(RolloutSchemaError, match="rollout row 15") as error:
-            writer.append(row)
-        assert problem in str(error.value)
-        assert str(folder) in str(error.value)
-        assert "\n" not in str(error.value)
-
-    writer.append(make_row(15))  # the writer is still usable
-    writer.close()
-    assert_rows_match(load_rollout(folder), range(16))
-
-
-def test_failed_flush_is_retried_without_losing_rows(tmp_path, monkeypatch):
-    folder = create_run_folder(tmp_path / "run")
-    writer = write_rows(folder, 9)
-    write_part = records._write_part
-
-    def disk_full(path, table):
-        raise OSError(28, "No space left on device")
-
-    monkeypatch.setattr(records, "_write_part", disk_full)
-    with pytest.raises(OSError, match="No space left"):
-        writer.append(make_row(9))  # the 10th row fills the chunk; writing it fails
-    monkeypatch.setattr(records, "_write_part", write_part)
-    for step in range(10, 12):
-        writer.append(make_row(step))
-    writer.close()
-
-    assert_rows_match(load_rollout(folder), range(12))
-
-
-def test_first_row_with_unstorable_values_is_refused(tmp_path):
-    for i, (row, problem) in enumerate(
-        [
-            ({"pose": [0.0, 1.0]}, "convert lists with np.asarray"),
-            ({"image": np.zeros((2, 2))}, "only non-empty 1-D arrays"),
-            ({"ir": np.zeros(2), "ir_0": 1.0}, "clash"),
-            ({}, "empty"),
-        ]
-    ):
-        writer = RolloutWriter(create_run_folder(tmp_path / f"run{i}"))
-        with pytest.raises(RolloutSchemaError, match=problem):
-            writer.append(row)
-
-
 def test_writer_refuses_a_folder_with_a_rollout(tmp_path):
-    folder = finished_run(tmp_path / "run", 5)
+    folder = finished_runs(tmp_path, 5)[0]
     with pytest.raises(RunFolderError, match="marked finished"):
-        RolloutWriter(folder)
+        RolloutWriter([folder], [SCHEMA], CHUNK)
 
-    crashed = create_run_folder(tmp_path / "crashed")
+    crashed = folders(tmp_path, "crashed")
     write_rows(crashed, 12)
     with pytest.raises(RunFolderError, match="already holds a rollout"):
-        RolloutWriter(crashed)
+        RolloutWriter(crashed, [SCHEMA] * RUNS, CHUNK)
 
 
 def test_append_after_close_is_refused(tmp_path):
-    writer = write_rows(create_run_folder(tmp_path / "run"), 3)
-    writer.close()
-    writer.close()  # closing twice is harmless
+    writer = write_rows(folders(tmp_path), 3)
+    writer.close_all()
+    writer.close_all()  # closing twice is harmless
     with pytest.raises(RunFolderError, match="closed"):
-        writer.append(make_row(3))
+        writer.append(make_values(3))
 
 
 def test_truncated_part_is_reported(tmp_path):
-    folder = create_run_folder(tmp_path / "run")
-    write_rows(folder, 35)
+    paths = folders(tmp_path)
+    write_rows(paths, 35)
+    folder = paths[0]
     part = folder / PARTS_DIR / "part-00002.parquet"
     part.write_bytes(part.read_bytes()[: part.stat().st_size // 2])
 
@@ -315,8 +308,9 @@ def test_truncated_part_is_reported(tmp_path):
 
 
 def test_missing_part_is_reported(tmp_path):
-    folder = create_run_folder(tmp_path / "run")
-    write_rows(folder, 35)
+    paths = folders(tmp_path)
+    write_rows(paths, 35)
+    folder = paths[0]
     part = folder / PARTS_DIR / "part-00001.parquet"
     part.unlink()
 
@@ -326,7 +320,7 @@ def test_missing_part_is_reported(tmp_path):
 
 
 def test_corrupt_merged_rollout_is_reported(tmp_path):
-    folder = finished_run(tmp_path / "run", 12)
+    folder = finished_runs(tmp_path, 12)[0]
     rollout = folder / ROLLOUT_FILE
     rollout.write_bytes(b"PAR1 this is not parquet PAR1")
 

@@ -173,3 +173,24 @@ def test_every_config_field_is_an_option():
     assert config.mind.learner.temperature == 0.3 and config.record is False
     assert config.task.light_model == "khepera-simulator"
     assert config.mind.controller.actions == ((1.0, 1.0), (0.5, -0.5))
+
+
+def test_a_trial_that_blows_up_fails_alone_and_its_companions_go_on(tmp_path):
+    """A learner that diverges stops its own trial with a one-line error; the trials beside
+    it in the batch finish, bit for bit as they would alone."""
+    from emorl.experiments.run import run_batch
+
+    base = {**QUICK, "figures": False}
+    calm = replace(RunConfig(), base)
+    wild = replace(RunConfig(), {**base, "seed": 1, "mind.learner.learning_rate": 1e150})
+    alone = quick_run(tmp_path, "alone", figures=False)
+    folders = [tmp_path / "batch-0", tmp_path / "batch-1", tmp_path / "batch-2"]
+    errors = run_batch([calm, wild, calm], folders)
+    assert errors[0] is None and errors[2] is None
+    assert "Q values stopped being finite" in errors[1] and "learning_rate" in errors[1]
+    status = records.read_status(folders[1])
+    assert status["state"] == "failed" and status["error"] == errors[1]
+    assert 0 < status["rows"] < 500 and not (folders[1] / "summary.json").exists()
+    for folder in (folders[0], folders[2]):
+        assert (folder / "rollout.parquet").read_bytes() == (alone / "rollout.parquet").read_bytes()
+        assert (folder / "summary.json").read_bytes() == (alone / "summary.json").read_bytes()

@@ -123,3 +123,31 @@ def test_results_of_a_sweep_without_a_folder_leave_nothing_behind(tmp_path, monk
     (trial,) = results(spec)
     assert trial["condition"] == "selection=random" and "summary" in trial, trial
     assert not any(tmp_path.iterdir())
+
+
+def test_trials_of_conditions_that_differ_per_robot_share_batches(tmp_path):
+    from emorl.experiments.sweep import batches
+
+    spec = tiny(
+        tmp_path,
+        "packing",
+        seeds=5,
+        grid=("mind.controller.reward=emotion,sensation", "mind.learner.hidden_units=10,12"),
+    )
+    trials = plan(spec)
+    packed = batches(trials, size=4, workers=1)
+    assert sorted(len(b) for b in packed) == [3, 3, 3, 3, 4, 4]  # 2 groups of 10, split evenly
+    for batch in packed:  # hidden units set array shapes: never mixed; rewards are mixed
+        assert len({t.changes["mind.learner.hidden_units"] for t in batch}) == 1
+    assert any(len({t.changes["mind.controller.reward"] for t in b}) == 2 for b in packed)
+    assert sorted(t.folder for b in packed for t in b) == sorted(t.folder for t in trials)
+    assert len(batches(trials[:4], size=32, workers=2)) == 2  # every worker gets work
+
+
+def test_the_batch_size_is_not_part_of_a_trial(tmp_path):
+    first = sweep(tiny(tmp_path, "resized", backend="serial", batch_size=4))
+    stamps = {p: p.stat().st_mtime_ns for p in first.rglob("summary.json")}
+    again = sweep(tiny(tmp_path, "resized", backend="serial", batch_size=1))
+    assert {p: p.stat().st_mtime_ns for p in again.rglob("summary.json")} == stamps
+    alone = summaries(sweep(tiny(tmp_path, "alone", backend="serial", batch_size=1)))
+    assert summaries(first) == alone

@@ -14,7 +14,8 @@ import numpy as np
 import pytest
 
 from emorl.world import fidelity
-from emorl.world.khepera import ARENA_XML, KheperaPhysics, ModelError, load_physics
+from emorl.world.khepera import ARENA_XML, KheperaPhysics, ModelError, load_arena, load_physics
+from emorl.world.robots import Robots
 from emorl.world.sensing import Light
 from emorl.world.task import TaskConfig, make_environment
 
@@ -94,38 +95,44 @@ def test_fidelity_table_covers_every_target():
 # --- Stability --------------------------------------------------------------------------
 
 
-def _arena_inside(physics: KheperaPhysics) -> float:
+def _arena_inside(model: mj.MjModel) -> float:
     """Half the arena's inner side (m), from the outer walls in the MJCF."""
-    model = physics.model
     east, north = model.geom("wall_east"), model.geom("wall_north")
     return float(min(east.pos[0] - east.size[0], north.pos[1] - north.size[1]))
 
 
+ROBOTS = 3
+"""Robots driven at once in the stability test, each from its own random pose."""
+
+
 def test_ten_minutes_of_random_driving_are_stable():
-    env = make_environment(CONFIG, seed=1)
-    env.reset()
-    physics = env.physics
-    model, data = physics.model.ptr, physics.data.ptr
-    lay = physics.layout
-    substeps = round(CONFIG.control_timestep / model.opt.timestep)
-    hold = round(COMMAND_HOLD / CONFIG.control_timestep)
-    inside = _arena_inside(physics) + WALL_SLACK
-    centre_limit = inside - float(model.geom_size[lay.chassis_geom, 0])
-    robot_bodies = np.unique(model.geom_bodyid[lay.robot_geoms])
-    low, high = model.actuator_ctrlrange[:2].T
+    arena = load_arena()
+    model, lay = arena.model, arena.layout
+    robots = Robots(arena, ROBOTS, CONFIG.substeps(model.opt.timestep))
     rng = np.random.RandomState(1)
+    for b, (x, y) in enumerate([(-0.2, -0.3), (0.3, 0.0), (-0.1, 0.3)]):
+        robots.place(b, x, y, rng.uniform(-np.pi, np.pi))
+    hold = round(COMMAND_HOLD / CONFIG.control_timestep)
+    inside = _arena_inside(model) + WALL_SLACK
+    centre_limit = inside - float(model.geom_size[lay.chassis_geom, 0])
+    robot_bodies = np.flatnonzero(model.body_rootid == lay.robot_body)
+    low, high = arena.control_range
     heights, centre, reach, touched = [], 0.0, 0.0, 0
     for _ in range(round(STABLE_MINUTES * 60.0 / COMMAND_HOLD)):
-        data.ctrl[:2] = rng.uniform(low, high)
+        command = rng.uniform(low, high, (ROBOTS, 2))
         for _ in range(hold):
-            mj.mj_step(model, data, nstep=substeps)
-            heights.append(physics.height())
-            centre = max(centre, float(np.abs(physics.pose()[:2]).max()))
-            reach = max(reach, float(np.abs(data.xpos[robot_bodies, :2]).max()))
-            touched += len(physics.touching())
-    assert np.all(np.isfinite(data.qpos)) and np.all(np.isfinite(data.qvel))
-    warnings = [int(data.warning[i].number) for i in range(len(data.warning))]
-    assert not any(warnings), f"MuJoCo warnings: {warnings}"
+            robots.step(command)
+            position = lay.position(robots.rows)
+            heights.append(position[:, 2])
+            centre = max(centre, float(np.abs(position[:, :2]).max()))
+            for data in robots.datas:
+                reach = max(reach, float(np.abs(data.xpos[robot_bodies, :2]).max()))
+            touched += int(lay.touching(robots.rows).sum())
+    assert robots.failed == [None] * ROBOTS
+    for data in robots.datas:
+        assert np.all(np.isfinite(data.qpos)) and np.all(np.isfinite(data.qvel))
+        warnings = [int(data.warning[i].number) for i in range(len(data.warning))]
+        assert not any(warnings), f"MuJoCo warnings: {warnings}"
     heights = np.array(heights)
     assert np.all(np.abs(heights - lay.wheel_radius) < HEIGHT_TOLERANCE), (
         f"height {heights.min():.5f}..{heights.max():.5f} m, wheel radius {lay.wheel_radius}"
@@ -146,20 +153,19 @@ def _env(seed: int = 0):
 
 def _park(physics: KheperaPhysics, lamp: int, facing: bool, gap: float = LAMP_GAP) -> None:
     """Put the robot east of a lamp, its rim `gap` away, facing the lamp or with its back to it."""
-    lay = physics.layout
-    radius = physics.model.geom_size[lay.chassis_geom, 0]
-    lamp_radius = physics.model.geom_size[lay.lamp_geoms[lamp], 0]
-    x, y = physics.lamp_positions()[lamp, :2]
-    physics.place_robot(x + radius + lamp_radius + gap, y, np.pi if facing else 0.0)
+    arena = physics.arena
+    radius = arena.model.geom_size[arena.layout.chassis_geom, 0]
+    x, y = arena.lamp_positions()[lamp, :2]
+    physics.place_robot(x + radius + arena.lamp_radius(lamp) + gap, y, np.pi if facing else 0.0)
 
 
 def _rear_level(env, lamp: int) -> float:
     """The rear light level the food rule uses (clean counts, brightest rear sensor)."""
-    physics, task = env.physics, env.task
-    light = Light(physics, CONFIG.light_model)
-    rear = physics.rear_sensors()
-    contributions = light.contributions(task.food.lit)[lamp, rear]
-    return float(light.level(light.counts(contributions)).max())
+    rules = env.task.rules
+    light = Light(env.physics.arena, CONFIG.light_model)
+    positions, axes = env.physics.sensor_frames()
+    contributions = light.contributions(positions[None], axes[None], rules.food.lit)
+    return float(light.level(light.counts(contributions[0, lamp, rules.rear])).max())
 
 
 def _bump(env, lamp: int) -> None:
@@ -168,7 +174,7 @@ def _bump(env, lamp: int) -> None:
     for _ in range(STEPS_PER_SECOND):
         if env.step([2.0, 2.0]).observation["bump"][0]:
             break
-    assert env.task.food.window[lamp] > 0, "driving into the lamp opened no release window"
+    assert env.task.rules.food.window[0, lamp] > 0, "driving into the lamp opened no window"
 
 
 def _idle_drain() -> float:
@@ -179,22 +185,22 @@ def test_no_energy_with_back_to_lamp_without_a_bump():
     env = _env()
     _park(env.physics, 0, facing=False)
     assert _rear_level(env, 0) > CONFIG.eating_threshold, "parked too far to eat: no test"
-    env.task.energy = 0.9
+    env.task.rules.energy[:] = 0.9
     for _ in range(STEPS_PER_SECOND):
-        before = env.task.energy
+        before = float(env.task.rules.energy[0])
         obs = env.step([0.0, 0.0]).observation
         assert obs["eating"][0] == 0.0
         assert before - obs["energy"][0] == pytest.approx(_idle_drain(), abs=FLOAT_TOLERANCE)
-    assert env.task.counters.bumps == 0
+    assert env.task.rules.counters.bumps[0] == 0
 
 
 def test_no_energy_facing_the_lamp_after_a_bump():
     env = _env()
     _bump(env, 0)
-    env.task.energy = 0.5
+    env.task.rules.energy[:] = 0.5
     assert _rear_level(env, 0) < CONFIG.eating_threshold
-    while env.task.food.window[0] > 0:
-        before = env.task.energy
+    while env.task.rules.food.window[0, 0] > 0:
+        before = float(env.task.rules.energy[0])
         obs = env.step([0.0, 0.0]).observation
         assert obs["eating"][0] == 0.0
         assert obs["energy"][0] < before
@@ -204,10 +210,11 @@ def test_eats_with_back_to_lamp_during_the_window_only():
     env = _env()
     _bump(env, 0)
     _park(env.physics, 0, facing=False)
-    env.task.energy = 0.5
-    dt, lamp_before, eaten_total = CONFIG.control_timestep, env.task.food.energy[0], 0.0
-    while env.task.food.window[0] > 0:
-        before = env.task.energy
+    env.task.rules.energy[:] = 0.5
+    dt, eaten_total = CONFIG.control_timestep, 0.0
+    lamp_before = float(env.task.rules.food.energy[0, 0])
+    while env.task.rules.food.window[0, 0] > 0:
+        before = float(env.task.rules.energy[0])
         obs = env.step([0.0, 0.0]).observation
         level = _rear_level(env, 0)
         assert level > CONFIG.eating_threshold
@@ -218,42 +225,42 @@ def test_eats_with_back_to_lamp_during_the_window_only():
         )
         eaten_total += expected
     assert eaten_total > 0.0
-    assert lamp_before - env.task.food.energy[0] == pytest.approx(eaten_total, rel=1e-9)
+    assert lamp_before - env.task.rules.food.energy[0, 0] == pytest.approx(eaten_total, rel=1e-9)
     for _ in range(STEPS_PER_SECOND):  # window closed: nothing more to eat
         assert env.step([0.0, 0.0]).observation["eating"][0] == 0.0
 
 
 def test_empty_lamp_goes_dark_and_relights_after_refill_time():
     env = _env()
-    physics, task = env.physics, env.task
+    physics, rules = env.physics, env.task.rules
     front = fidelity.LIGHT_SENSOR
-    target = physics.lamp_positions()[0]
+    target = physics.arena.lamp_positions()[0]
     lit_reading = fidelity.LIGHT_DARK - fidelity.OCCLUSION_LIT_MARGIN
     dark_reading = fidelity.LIGHT_DARK - fidelity.LIGHT_TOLERANCE
 
     fidelity.place_sensor(physics, front, target, REFILL_DISTANCE, fidelity.LIGHT_BEARING)
     obs = env.step([0.0, 0.0]).observation
     assert obs["lamps_lit"][0] == 1.0 and obs["light"][front] < lit_reading
-    task.food.energy[0] = 0.0
+    rules.food.energy[0, 0] = 0.0
     obs = env.step([0.0, 0.0]).observation
     assert obs["lamps_lit"][0] == 0.0 and obs["light"][front] >= dark_reading
     for _ in range(round(CONFIG.refill_time / CONFIG.control_timestep) - 1):
-        task.energy = 1.0
+        rules.energy[:] = 1.0
         obs = env.step([0.0, 0.0]).observation
     assert obs["lamps_lit"][0] == 0.0 and obs["light"][front] >= dark_reading
     obs = env.step([0.0, 0.0]).observation
     assert obs["lamps_lit"][0] == 1.0 and obs["light"][front] < lit_reading
-    assert task.food.energy[0] == CONFIG.lamp_capacity
+    assert rules.food.energy[0, 0] == CONFIG.lamp_capacity
 
 
 def test_full_speed_drains_more_than_idle_by_the_configured_amount():
     env = _env()
     env.physics.place_robot(*fidelity.OPEN_FLOOR, 0.0)
-    env.task.energy = 0.5
+    env.task.rules.energy[:] = 0.5
     dt = CONFIG.control_timestep
 
     def drain(action) -> float:
-        before = env.task.energy
+        before = float(env.task.rules.energy[0])
         return before - env.step(action).observation["energy"][0]
 
     idle = drain([0.0, 0.0])
@@ -313,9 +320,9 @@ def test_malformed_mjcf_is_a_model_error(tmp_path):
 @pytest.mark.parametrize(
     ("removed", "part"),
     [
-        (('<site name="ir3_left"', '<rangefinder name="ir3_left"'), "site 'ir3_left'"),
+        (('<site name="ir3_left"', '<rangefinder name="ir3_left"'), "sensor 'ir3_left'"),
         (('<site name="ir3_left"',), "'ir3_left'"),  # its sensor now names nothing: compile error
-        (('<rangefinder name="ir5"',), "rangefinder sensor 'ir5'"),
+        (('<rangefinder name="ir5"',), "sensor 'ir5'"),
         (('<velocity name="left"',), "wheel actuator 'left'"),
         (('<numeric name="ir_noise"',), "numeric> 'ir_noise'"),
     ],
@@ -348,3 +355,21 @@ def test_nan_action_raises_instead_of_propagating():
         env.step([np.nan, 0.0])
     assert np.all(np.isfinite(env.physics.data.ctrl))
     assert np.all(np.isfinite(env.physics.data.qpos))
+
+
+def test_a_robot_whose_physics_blows_up_stops_alone():
+    arena = load_arena()
+    substeps = CONFIG.substeps(arena.model.opt.timestep)
+    robots, alone = Robots(arena, 3, substeps), Robots(arena, 1, substeps)
+    for b in range(3):
+        robots.place(b, -0.2, -0.3, 0.5)
+    alone.place(0, -0.2, -0.3, 0.5)
+    robots.datas[1].qvel[:] = np.nan  # a state no simulation can continue from
+    command = np.array([[3.0, 4.0]])
+    for _ in range(20):
+        robots.step(np.repeat(command, 3, axis=0))
+        alone.step(command)
+    assert robots.failed[0] is None and robots.failed[2] is None
+    assert "blew up" in robots.failed[1] and "timestep" in robots.failed[1]
+    np.testing.assert_array_equal(robots.rows[0], alone.rows[0])
+    np.testing.assert_array_equal(robots.rows[2], alone.rows[0])

@@ -33,34 +33,36 @@ def scenario(seed: int = 0) -> dict[str, np.ndarray]:
     """Run the script; returns per-step time, phase, sensations, hormones, intensities."""
     env = make_environment(seed=seed)
     env.reset()
-    task, physics = env.task, env.physics
-    sensations = Sensations(SensationConfig(), body_ranges(task), task.dt)
-    emotions = EmotionModel(EmotionConfig(), task.dt)
-    full = task.full_speed
+    rules, physics = env.task.rules, env.physics
+    sensations = Sensations([SensationConfig()], body_ranges(rules), rules.dt)
+    emotions = EmotionModel([EmotionConfig()], rules.dt)
+    full = rules.full_speed
     trace: dict[str, list] = {k: [] for k in ("time", "phase", "s", "h", "e")}
 
     def steps(phase: str, seconds: float, command) -> None:
-        for _ in range(round(seconds / task.dt)):
-            obs = env.step(command(physics) if callable(command) else command).observation
-            felt = sensations.update(obs)
+        for _ in range(round(seconds / rules.dt)):
+            env.step(command)
+            felt = sensations.update(rules.observation)
             state = emotions.step(felt)
-            trace["time"].append(len(trace["time"]) * task.dt)
+            trace["time"].append(len(trace["time"]) * rules.dt)
             trace["phase"].append(phase)
-            trace["s"].append(felt)
-            trace["h"].append(state.hormones)
-            trace["e"].append(state.intensities)
+            trace["s"].append(felt[0])
+            trace["h"].append(state.hormones[0])
+            trace["e"].append(state.intensities[0])
 
-    physics.place_robot(-0.12, -0.25, 0.0)  # bottom-left room, heading east to wall_b
-    task._touching = physics.touching()
+    def place(x: float, y: float, heading: float) -> None:
+        physics.place_robot(x, y, heading)
+        rules._touching = rules.layout.touching(physics.rows)
+
+    place(-0.12, -0.25, 0.0)  # bottom-left room, heading east to wall_b
     steps("cruise", 3.0, np.array([full, full]) * 0.6)
     steps("crash", 2.0, np.array([full, full]))
     steps("still", 25.0, np.zeros(2))
-    sensations.reset_restlessness()  # a behaviour change
-    task.energy = STARVED_ENERGY
+    sensations.reset_restlessness(np.array([True]))  # a behaviour change
+    rules.energy[:] = STARVED_ENERGY
     steps("starved", 10.0, np.array([-0.3, 0.3]) * full)
-    lamp = physics.lamp_positions()[1, :2]
-    physics.place_robot(lamp[0], lamp[1] + 0.1, -np.pi / 2)
-    task._touching = physics.touching()
+    lamp = physics.arena.lamp_positions()[1, :2]
+    place(lamp[0], lamp[1] + 0.1, -np.pi / 2)
     steps("bump", 2.0, np.array([full, full]) * 0.6)
     steps("turn", 1.0, np.array([-1.0, 1.0]) * full)
     steps("eat", 3.0, np.array([full, full]) * 0.1)

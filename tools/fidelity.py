@@ -28,7 +28,7 @@ def main(argv: list[str] | None = None) -> int:
     print("\nsources:")
     for source in dict.fromkeys(r.check.source for r in results):
         print(f"  - {source}")
-    print(f"\nsim wheel separation {rig.physics.layout.axle * 1000:.1f} mm", end="")
+    print(f"\nsim wheel separation {rig.arena.layout.axle * 1000:.1f} mm", end="")
     print(f" (reference axle {fidelity.REFERENCE_AXLE * 1000:.0f} mm)")
     print("light approach on axis (proxy, clean): distance mm -> counts")
     for distance, counts in rig.light_approach():

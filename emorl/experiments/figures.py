@@ -1,4 +1,6 @@
-"""The PNG figures of a run: energy and emotions, the behaviour timeline, the learning curve."""
+"""The PNG figures of a run folder: energy and emotions, the behaviour timeline, the learning
+curve. Drawn from the folder's own files, so they can be drawn when a run ends or at any
+time afterwards (`emorl figures FOLDER`, for a run or a whole sweep)."""
 
 from __future__ import annotations
 
@@ -10,8 +12,8 @@ matplotlib.use("Agg")  # headless: figures go to files, never to a screen
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from emorl.experiments.summary import MOODS, Tally  # noqa: E402
-from emorl.mind.emotions import EMOTIONS  # noqa: E402
+from emorl.experiments import folders, records  # noqa: E402
+from emorl.mind.emotions import EMOTIONS, MOODS  # noqa: E402
 
 COLOURS = {
     "happiness": "tab:green",
@@ -19,49 +21,8 @@ COLOURS = {
     "fear": "tab:purple",
     "anger": "tab:red",
 }
-
-
-def draw(folder: Path, tally: Tally, config) -> list[Path]:
-    """Write the figures of a run into `folder` and return their paths."""
-    folder.mkdir(parents=True, exist_ok=True)
-    t = np.asarray(tally.trace["time"]) / 60.0
-    paths = []
-
-    fig, (top, bottom) = plt.subplots(2, 1, figsize=(10, 5), sharex=True)
-    top.plot(t, tally.trace["energy"], color="black", lw=1)
-    top.set_ylabel("energy")
-    top.set_ylim(0, 1.05)
-    intensities = np.asarray(tally.trace["intensities"]).reshape(len(t), len(EMOTIONS))
-    for i, name in enumerate(EMOTIONS):
-        bottom.plot(t, intensities[:, i], lw=0.8, label=name, color=COLOURS[name])
-    threshold = config.mind.emotions.selection_threshold
-    bottom.axhline(threshold, color="grey", ls="--", lw=0.8, label="selection threshold")
-    bottom.set_ylabel("intensity")
-    bottom.set_xlabel("simulated time (min)")
-    bottom.legend(loc="upper right", fontsize=7, ncol=5)
-    paths.append(save(fig, folder / "energy_emotions.png"))
-
-    fig, (top, bottom) = plt.subplots(2, 1, figsize=(10, 3.5), sharex=True)
-    top.scatter(t, tally.trace["choice"], s=2, marker="|")
-    top.set_yticks(range(len(tally.choices)), tally.choices)
-    top.set_title("behaviour in force")
-    moods = np.asarray(tally.trace["dominant"]) % len(MOODS)
-    bottom.scatter(t, moods, s=2, marker="|", c="tab:orange")
-    bottom.set_yticks(range(len(MOODS)), MOODS)
-    bottom.set_xlabel("simulated time (min)")
-    paths.append(save(fig, folder / "behaviour_timeline.png"))
-
-    fig, axes = plt.subplots(1, 3, figsize=(11, 3))
-    curve = tally.curve
-    ct = [c["time"] / 60.0 for c in curve]
-    for ax, key in zip(axes, ("mean_energy", "deaths_per_hour", "mean_reward"), strict=True):
-        ax.plot(ct, [c[key] for c in curve], marker="o", ms=3)
-        ax.set_title(key.replace("_", " "))
-        ax.set_xlabel("simulated time (min)")
-    paths.append(save(fig, folder / "learning_curve.png"))
-    return paths
-
-
+SAMPLE_PERIOD = 1.0
+"""Seconds between the rollout rows a figure plots: a 1 h run plots 3600 points."""
 DPI = 110
 """Resolution of every emorl figure."""
 
@@ -72,3 +33,67 @@ def save(fig, path: Path) -> Path:
     fig.savefig(path, dpi=DPI)
     plt.close(fig)
     return path
+
+
+def draw(folder: Path) -> list[Path]:
+    """Write the figures of a finished run into its figures/ folder; return their paths.
+
+    The learning curve comes from summary.json; the traces from the rollout, so a run
+    recorded without one (`--no-record`) gets the learning curve only.
+    """
+    folder = Path(folder)
+    summary = records.read_json(folder / folders.SUMMARY_FILE)
+    config = records.read_json(folder / folders.CONFIG_FILE)
+    out = folder / folders.FIGURES_DIR
+    out.mkdir(parents=True, exist_ok=True)
+    paths = []
+    if (folder / folders.ROLLOUT_FILE).is_file():
+        paths += _traces(folder, config, out)
+
+    fig, axes = plt.subplots(1, 3, figsize=(11, 3))
+    curve = summary.get("learning_curve") or []
+    minutes = [c["time"] / 60.0 for c in curve]
+    labels = (("mean_energy", "energy"), ("deaths_per_hour", "deaths / h"),
+              ("mean_reward", "reward"))  # fmt: skip
+    for ax, (key, unit) in zip(axes, labels, strict=True):
+        ax.plot(minutes, [c[key] for c in curve], marker="o", ms=3)
+        ax.set_title(key.replace("_", " "))
+        ax.set_xlabel("simulated time (min)")
+        ax.set_ylabel(unit)
+    paths.append(save(fig, out / "learning_curve.png"))
+    return paths
+
+
+def _traces(folder: Path, config: dict, out: Path) -> list[Path]:
+    table = records.load_rollout(folder)
+    every = max(1, round(SAMPLE_PERIOD / float(config["task"]["control_timestep"])))
+    keep = np.arange(0, table.num_rows, every)
+    column = lambda name: table.column(name).to_numpy()[keep]  # noqa: E731
+    minutes = column("time") / 60.0
+    paths = []
+
+    fig, (top, bottom) = plt.subplots(2, 1, figsize=(10, 5), sharex=True)
+    top.plot(minutes, column("energy"), color="black", lw=1)
+    top.set_ylabel("energy")
+    top.set_ylim(0, 1.05)
+    for name in EMOTIONS:
+        bottom.plot(minutes, column(f"emotion_{name}"), lw=0.8, label=name, color=COLOURS[name])
+    threshold = config["mind"]["emotions"]["selection_threshold"]
+    bottom.axhline(threshold, color="grey", ls="--", lw=0.8, label="selection threshold")
+    bottom.set_ylabel("intensity")
+    bottom.set_xlabel("simulated time (min)")
+    bottom.legend(loc="upper right", fontsize=7, ncol=5)
+    paths.append(save(fig, out / "energy_emotions.png"))
+
+    choices = [name[2:] for name in table.column_names if name.startswith("q_")]
+    behaviour = np.asarray(table.column("behaviour").to_pylist(), dtype=object)[keep]
+    dominant = np.asarray(table.column("dominant").to_pylist(), dtype=object)[keep]
+    fig, (top, bottom) = plt.subplots(2, 1, figsize=(10, 3.5), sharex=True)
+    top.scatter(minutes, [choices.index(b) for b in behaviour], s=2, marker="|")
+    top.set_yticks(range(len(choices)), choices)
+    top.set_title("behaviour in force")
+    bottom.scatter(minutes, [MOODS.index(d) for d in dominant], s=2, marker="|", c="tab:orange")
+    bottom.set_yticks(range(len(MOODS)), MOODS)
+    bottom.set_xlabel("simulated time (min)")
+    paths.append(save(fig, out / "behaviour_timeline.png"))
+    return paths

@@ -1,20 +1,13 @@
-"""Run folders and crash-safe rollouts.
+"""Run folders, their JSON files, and crash-safe columnar rollouts of B runs at once.
 
-A run folder is what `emorl run` leaves behind and what `emorl view` and the sweep
-report read::
+`folders` names every file of a run folder. Every file is written to a temporary name in
+the same folder and moved into place with `os.replace`, so a run killed at any moment
+leaves only complete files: a crashed run's rollout is its complete parts, readable with
+`load_rollout`.
 
-    runs/x/
-        config.json      the full resolved config (written by the caller, `write_json`)
-        metadata.json    versions, numeric kernels, model hash, seed (the caller, `write_json`)
-        status.json      {"state": "running" | "finished" | "failed", "error": ..., "rows": ...}
-        rollout/         part-00000.parquet, part-00001.parquet ... while a run is going
-        rollout.parquet  the merged rollout, once the run finished
-        summary.json
-        figures/
-
-Every file is written to a temporary name in the same folder and moved into place with
-`os.replace`, so a run killed at any moment leaves only complete files: a crashed run's
-rollout is its complete parts, readable with `load_rollout`.
+A rollout has one declared schema, `rollout_schema`, built from the names of the
+sensations, emotions, behaviours and lamps: the writer stores exactly those columns and
+the viewer checks a rollout against the same schema.
 """
 
 from __future__ import annotations
@@ -24,38 +17,33 @@ import dataclasses
 import enum
 import json
 import math
-import operator
 import os
 import re
 import secrets
 import shutil
-import struct
 from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
-from types import TracebackType
 from typing import Any
 
 import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
 
-CONFIG_FILE = "config.json"
-METADATA_FILE = "metadata.json"
-STATUS_FILE = "status.json"
-SUMMARY_FILE = "summary.json"
-FIGURES_DIR = "figures"
-ROLLOUT_FILE = "rollout.parquet"
-PARTS_DIR = "rollout"
-PART_NAME = "part-{index:05d}.parquet"
-PART_PATTERN = re.compile(r"^part-(\d+)\.parquet$")
+from emorl.experiments import folders
+from emorl.experiments.folders import (
+    PART_NAME,
+    PARTS_DIR,
+    ROLLOUT_FILE,
+    RUN_STATES,
+    STATE_FAILED,
+    STATE_FINISHED,
+    STATE_RUNNING,
+    STATUS_FILE,
+)
+from emorl.mind.emotions import EMOTIONS, MOODS
+from emorl.mind.sensations import SENSATIONS
 
-STATE_RUNNING = "running"
-STATE_FINISHED = "finished"
-STATE_FAILED = "failed"
-RUN_STATES = (STATE_RUNNING, STATE_FINISHED, STATE_FAILED)
-
-DEFAULT_CHUNK_ROWS = 2000
-"""Rows per Parquet part: 40 s of simulated time at a 20 ms control step."""
+PART_PATTERN = re.compile(folders.PART_PATTERN)
 
 PART_COMPRESSION = "snappy"
 """Parts are transient and written on the control loop's time, so they favour speed."""
@@ -67,27 +55,6 @@ that merging never holds more than one group of rows in memory."""
 
 JSON_INDENT = 2
 _TEMP_TOKEN_BYTES = 4
-_MAX_KEYS_SHOWN = 5
-
-# Scalar columns are packed with one `struct` call per row, so each numpy dtype needs
-# the struct code of the same size ("=" is native byte order, standard sizes, no padding).
-_STRUCT_CODES = {
-    np.dtype(np.bool_): "?",
-    np.dtype(np.int8): "b",
-    np.dtype(np.uint8): "B",
-    np.dtype(np.int16): "h",
-    np.dtype(np.uint16): "H",
-    np.dtype(np.int32): "i",
-    np.dtype(np.uint32): "I",
-    np.dtype(np.int64): "q",
-    np.dtype(np.uint64): "Q",
-    np.dtype(np.float16): "e",
-    np.dtype(np.float32): "f",
-    np.dtype(np.float64): "d",
-}
-
-RowValue = float | int | str | bool | np.ndarray | np.generic
-Row = Mapping[str, RowValue]
 
 
 class RunFolderError(ValueError):
@@ -95,10 +62,6 @@ class RunFolderError(ValueError):
 
     The message is one line naming the path, the problem and the fix.
     """
-
-
-class RolloutSchemaError(RunFolderError):
-    """A rollout row does not match the columns fixed by the first row."""
 
 
 def _one_line(error: BaseException) -> str:
@@ -305,86 +268,99 @@ def create_run_folder(path: Path, overwrite: bool = False) -> Path:
     return path
 
 
-# --------------------------------------------------------------------------- writing
+# --------------------------------------------------------------------------- the schema
 
 
 @dataclasses.dataclass(frozen=True)
-class _Field:
-    """One key of a rollout row: a scalar, a string, or a 1-D array of `width` elements."""
+class Column:
+    """A group of rollout columns: `key` alone, or key_<suffix> for each suffix."""
 
     key: str
-    kind: str  # "scalar" | "string" | "array"
-    dtype: np.dtype
-    width: int = 1
+    kind: str
+    """'float64', 'int64', 'bool', or 'string' (stored as codes into `suffixes`' place:
+    a string column's `categories`)."""
+    suffixes: tuple[str, ...] = ()
+    categories: tuple[str, ...] = ()
+    """A string column's possible values."""
 
     @property
-    def columns(self) -> list[str]:
-        if self.kind == "array":
-            return [f"{self.key}_{i}" for i in range(self.width)]
-        return [self.key]
+    def names(self) -> list[str]:
+        return [f"{self.key}_{s}" for s in self.suffixes] if self.suffixes else [self.key]
 
-    def describe(self) -> str:
-        if self.kind == "string":
-            return "str"
-        if self.kind == "array":
-            return f"{self.dtype} array of shape ({self.width},)"
-        return f"{self.dtype} scalar"
+    @property
+    def width(self) -> int:
+        return max(1, len(self.suffixes))
 
+    @property
+    def arrow(self) -> pa.DataType:
+        return pa.string() if self.kind == "string" else pa.from_numpy_dtype(np.dtype(self.kind))
 
-def _field_for(key: Any, value: Any) -> _Field:
-    """The column type a first-row value fixes for the rest of the run."""
-    if not isinstance(key, str) or not key:
-        raise RolloutSchemaError(f"rollout key {key!r} must be a non-empty str")
-    if isinstance(value, str):
-        return _Field(key, "string", np.dtype(object))
-    if isinstance(value, np.ndarray) and value.ndim > 0:
-        if value.ndim != 1 or value.size == 0:
-            raise RolloutSchemaError(
-                f"rollout key {key!r} has shape {value.shape}; only non-empty 1-D arrays"
-                " are stored, flatten it or split it into several keys"
-            )
-        if value.dtype not in _STRUCT_CODES:
-            raise RolloutSchemaError(
-                f"rollout key {key!r} is a {value.dtype} array; only bool, int and float"
-                " arrays are stored"
-            )
-        return _Field(key, "array", value.dtype.newbyteorder("="), value.shape[0])
-    if isinstance(value, np.generic | np.ndarray):
-        dtype = value.dtype
-    elif isinstance(value, bool):
-        dtype = np.dtype(np.bool_)
-    elif isinstance(value, int):
-        dtype = np.dtype(np.int64)
-    elif isinstance(value, float):
-        dtype = np.dtype(np.float64)
-    else:
-        raise RolloutSchemaError(
-            f"rollout key {key!r} is a {type(value).__name__}; store a number, bool, str or"
-            " numpy array (convert lists with np.asarray)"
-        )
-    dtype = dtype.newbyteorder("=")
-    if dtype not in _STRUCT_CODES:
-        raise RolloutSchemaError(
-            f"rollout key {key!r} is a {dtype} value; store a bool, int or float"
-        )
-    return _Field(key, "scalar", dtype)
+    @property
+    def buffer_dtype(self) -> np.dtype:
+        return np.dtype(np.int16 if self.kind == "string" else self.kind)
 
 
-@dataclasses.dataclass(frozen=True)
-class RowOrder:
-    """The keys of a rollout row by kind, in the order `RolloutWriter.append_values` takes."""
-
-    scalars: tuple[str, ...]
-    arrays: tuple[str, ...]
-    strings: tuple[str, ...]
+def _numbered(n: int) -> tuple[str, ...]:
+    return tuple(str(i) for i in range(n))
 
 
-def _tuple_getter(keys: list[str]) -> Callable[[Row], tuple[Any, ...]]:
-    """itemgetter, but always returning a tuple (itemgetter of one key does not)."""
-    if len(keys) == 1:
-        (key,) = keys
-        return lambda row: (row[key],)
-    return operator.itemgetter(*keys)
+def rollout_schema(choices: Sequence[str], n_lamps: int, n_sensors: int = 8) -> list[Column]:
+    """The columns of a rollout, in order: one row per control step of one run."""
+    f, sensed = "float64", _numbered(n_sensors)
+    return [
+        Column("step", "int64"),
+        Column("time", f),
+        Column("x", f),
+        Column("y", f),
+        Column("heading", f),
+        Column("command", f, _numbered(2)),
+        Column("wheel", f, _numbered(2)),
+        Column("ir", f, sensed),
+        Column("light", f, sensed),
+        Column("energy", f),
+        Column("eating", f),
+        Column("odour", f),
+        Column("contact_force", f),
+        Column("bump", "bool"),
+        Column("lamp_lit", "bool", _numbered(n_lamps)),
+        Column("lamp_energy", f, _numbered(n_lamps)),
+        Column("lamp_window", f, _numbered(n_lamps)),
+        Column("deaths", "int64"),
+        Column("collisions", "int64"),
+        Column("eaten", f),
+        Column("sensation", f, SENSATIONS),
+        Column("feeling", f, SENSATIONS),
+        Column("hormone", f, SENSATIONS),
+        Column("emotion", f, EMOTIONS),
+        Column("dominant", "string", categories=MOODS),
+        Column("behaviour", "string", categories=tuple(choices)),
+        Column("decision", "bool"),
+        Column("reward", f),
+        Column("td_error", f),
+        Column("q", f, tuple(choices)),
+    ]
+
+
+def arrow_schema(columns: Sequence[Column]) -> pa.Schema:
+    """The Arrow schema of a rollout with these columns."""
+    return pa.schema([(name, c.arrow) for c in columns for name in c.names])
+
+
+def schema_problem(table_schema: pa.Schema, columns: Sequence[Column]) -> str | None:
+    """What makes a rollout's schema differ from the declared one, or None if it matches."""
+    expected = arrow_schema(columns)
+    names = set(table_schema.names)
+    missing = [name for name in expected.names if name not in names]
+    if missing:
+        return f"lacks columns {missing[:5]}"
+    for field in expected:
+        found = table_schema.field(field.name).type
+        if found != field.type:
+            return f"has column {field.name!r} of type {found}, expected {field.type}"
+    return None
+
+
+# --------------------------------------------------------------------------- writing
 
 
 def _string_columns(schema: pa.Schema) -> list[str]:
@@ -423,370 +399,169 @@ def _memory_handed_back():
 
 
 class RolloutWriter:
-    """Buffers one row per control step and writes the rollout in crash-safe chunks.
+    """Buffers one row per control step of each of B runs, and writes each run's rollout
+    into its own run folder in crash-safe chunks.
 
-    The first row fixes the columns: scalars keep their type (Python float -> float64,
-    int -> int64, bool -> bool, numpy scalars their own dtype), strings become string
-    columns and a 1-D array `ir` of 8 elements becomes columns ir_0 .. ir_7. Later rows
-    must have the same keys, array shapes and array dtypes; scalars are converted to the
-    column's type, and a value that cannot be (a float in an int column, a str in a float
-    column) is rejected like a missing key. A rejected row is not stored and the writer
-    stays usable.
-
-    Rows live in preallocated numpy buffers of `chunk_rows` rows; each full buffer is
-    written as `rollout/part-NNNNN.parquet` and status.json's row count is updated.
-    `close()` merges the parts into `rollout.parquet`. As a context manager an exception
-    marks the run failed, keeps what was appended, and propagates.
+    Rows are columns of (B, chunk_rows, width) buffers, one per `Column`; `append` takes one
+    (B, width) array per column key. Each full buffer becomes one part per run,
+    `rollout/part-NNNNN.parquet`, and that run's status.json row count is updated. A run is
+    closed on its own (`close`): finished, its parts merge into `rollout.parquet`; failed,
+    its rows so far stay in parts. The runs' schemas differ only in names (a run's choices
+    name its Q columns); their column shapes must agree.
     """
 
-    def __init__(self, folder: Path, chunk_rows: int = DEFAULT_CHUNK_ROWS) -> None:
-        folder = Path(folder)
+    def __init__(
+        self, folders: Sequence[Path], schemas: Sequence[Sequence[Column]], chunk_rows: int
+    ) -> None:
         if isinstance(chunk_rows, bool) or not isinstance(chunk_rows, int) or chunk_rows < 1:
             raise ValueError(f"chunk_rows must be a positive int, got {chunk_rows!r}")
-        status = read_status(folder)
-        if status["state"] != STATE_RUNNING:
-            raise RunFolderError(
-                f"{folder} is marked {status['state']}; create a new run folder"
-                " (create_run_folder) before writing a rollout"
-            )
-        parts_dir = folder / PARTS_DIR
-        if (folder / ROLLOUT_FILE).exists() or (parts_dir.exists() and any(parts_dir.iterdir())):
-            raise RunFolderError(
-                f"{folder} already holds a rollout; create a new run folder"
-                " (create_run_folder with overwrite) instead of appending to it"
-            )
-        parts_dir.mkdir(exist_ok=True)
-        self.folder = folder
-        self.chunk_rows = chunk_rows
-        self._parts_dir = parts_dir
-        self._fields: list[_Field] | None = None
-        self._n_keys = 0
-        self._buffered = 0  # rows in the buffers, not yet in a part
-        self._rows_written = 0  # rows already in parts
-        self._parts = 0
-        self._closed = False
-
-    # ---- schema
-
-    def _start(self, row: Row) -> None:
-        """Fix the schema from the first row and allocate the column buffers."""
-        if not isinstance(row, Mapping) or not row:
-            raise RolloutSchemaError(
-                f"{self.folder}: the first rollout row is {type(row).__name__}"
-                f"{' (empty)' if isinstance(row, Mapping) else ''}; append a non-empty dict"
-                " of column name to value"
-            )
-        fields = [_field_for(key, value) for key, value in row.items()]
-        names = [name for field in fields for name in field.columns]
-        clashes = sorted({name for name in names if names.count(name) > 1})
-        if clashes:
-            raise RolloutSchemaError(
-                f"{self.folder}: rollout columns {clashes} clash (an array key expands to"
-                " key_0, key_1 ...); rename one of the keys"
-            )
-        scalars = [field for field in fields if field.kind == "scalar"]
-        # All scalar columns of a row are packed with one struct call into a record buffer.
-        self._scalar_getter = _tuple_getter([field.key for field in scalars]) if scalars else None
-        self._packer = struct.Struct("=" + "".join(_STRUCT_CODES[f.dtype] for f in scalars))
-        record_dtype = np.dtype([(field.key, field.dtype) for field in scalars])
-        if record_dtype.itemsize != self._packer.size:
-            raise AssertionError("record dtype and struct layout disagree")
-        self._record = np.zeros(self.chunk_rows, dtype=record_dtype)
-        self._record_bytes = memoryview(self._record.view(np.uint8)) if scalars else None
-        # Arrays are copied row by row into (chunk_rows, width) buffers through flat
-        # memoryviews: the copy checks shape and dtype for free and costs a fraction of
-        # numpy's item assignment.
-        self._arrays = {
-            field.key: np.zeros((self.chunk_rows, field.width), dtype=field.dtype)
-            for field in fields
-            if field.kind == "array"
-        }
-        self._array_slots = [
-            (key, memoryview(buffer.reshape(-1)), buffer.shape[1])
-            for key, buffer in self._arrays.items()
-        ]
-        self._strings = {
-            field.key: np.empty(self.chunk_rows, dtype=object)
-            for field in fields
-            if field.kind == "string"
-        }
-        self._fields = fields
-        self._n_keys = len(fields)
-        self._order = RowOrder(
-            scalars=tuple(field.key for field in scalars),
-            arrays=tuple(self._arrays),
-            strings=tuple(self._strings),
-        )
-        self._string_buffers = tuple(self._strings.values())
-
-    @property
-    def columns(self) -> list[str]:
-        """Column names in rollout order (empty until the first row)."""
-        return [name for field in self._fields or [] for name in field.columns]
-
-    @property
-    def order(self) -> RowOrder | None:
-        """The keys by kind that `append_values` takes (None until the first row)."""
-        return self._order if self._fields is not None else None
-
-    @property
-    def rows(self) -> int:
-        """Rows appended so far, written or still buffered."""
-        return self._rows_written + self._buffered
-
-    @property
-    def closed(self) -> bool:
-        return self._closed
-
-    # ---- appending
-
-    def append(self, row: Row) -> None:
-        """Store one row; writes a part every `chunk_rows` rows."""
-        if self._closed:
-            raise RunFolderError(f"{self.folder}: the rollout writer is closed; open a new run")
-        if self._fields is None:
-            self._start(row)
-        if self._buffered == self.chunk_rows:  # the last flush failed: retry before storing
-            self._flush()
-        i = self._buffered
-        try:
-            if len(row) != self._n_keys:
-                raise KeyError("number of keys")
-            # A missing key raises KeyError here; with the key count equal, no KeyError
-            # means the key sets are equal.
-            if self._scalar_getter is not None:
-                self._packer.pack_into(
-                    self._record_bytes, i * self._packer.size, *self._scalar_getter(row)
+        self.folders = [Path(f) for f in folders]
+        for folder in self.folders:
+            status = read_status(folder)
+            if status["state"] != STATE_RUNNING:
+                raise RunFolderError(
+                    f"{folder} is marked {status['state']}; create a new run folder"
+                    " (create_run_folder) before writing a rollout"
                 )
-            for key, flat, width in self._array_slots:
-                start = i * width
-                flat[start : start + width] = row[key]
-            for key, buffer in self._strings.items():
-                value = row[key]
-                if not isinstance(value, str):
-                    raise TypeError(key)
-                buffer[i] = value
-        except Exception as error:
-            self._reject(row, error)
-        self._stored(i)
+            parts = folder / PARTS_DIR
+            if (folder / ROLLOUT_FILE).exists() or (parts.exists() and any(parts.iterdir())):
+                raise RunFolderError(
+                    f"{folder} already holds a rollout; create a new run folder"
+                    " (create_run_folder with overwrite) instead of appending to it"
+                )
+            parts.mkdir(exist_ok=True)
+        self.schemas = [list(s) for s in schemas]
+        shapes = {tuple((c.key, c.kind, c.width) for c in s) for s in self.schemas}
+        if len(shapes) != 1:
+            raise ValueError("the runs of a batch must record the same column shapes")
+        n = len(self.folders)
+        self.chunk_rows = chunk_rows
+        self._buffers = {
+            c.key: np.zeros((n, chunk_rows, c.width), dtype=c.buffer_dtype) for c in self.schemas[0]
+        }
+        self._buffered = 0
+        self._written = np.zeros(n, dtype=np.int64)
+        self._parts = 0
+        self._flushed = np.full(n, -1)
+        """The last part each run has written."""
+        self.open = np.ones(n, dtype=bool)
+        """(B,) runs still recording."""
 
-    def append_values(
-        self, scalars: Sequence[Any], arrays: Sequence[np.ndarray], strings: Sequence[str]
-    ) -> None:
-        """Store one row given as its values in `order`, after a first row through `append`.
+    @property
+    def rows(self) -> np.ndarray:
+        """(B,) rows appended to each run so far, written or buffered."""
+        return self._written + np.where(self.open, self._buffered, 0)
 
-        The same row as `append` of the dict with those keys and values (the same checks,
-        the same bytes), for a caller that sends every row in one layout: it spares
-        building a dict of a few dozen keys per row and looking each key up again.
-        """
-        if self._closed:
-            raise RunFolderError(f"{self.folder}: the rollout writer is closed; open a new run")
-        if self._fields is None:
-            raise RolloutSchemaError(
-                f"{self.folder}: append_values needs the columns fixed; append the first row"
-                " as a dict"
-            )
-        if self._buffered == self.chunk_rows:  # the last flush failed: retry before storing
+    def append(self, values: Mapping[str, Any]) -> None:
+        """Store one row of every run: for each column key a (B,) or (B, width) array, or one
+        value for all runs."""
+        if not self.open.any():
+            raise RunFolderError(f"{self.folders[0]}: the rollout writer is closed")
+        if set(values) != set(self._buffers):
+            missing = sorted(set(self._buffers) - set(values))
+            extra = sorted(set(values) - set(self._buffers))
+            raise ValueError(f"rollout row lacks {missing} and has unknown {extra}")
+        if self._buffered == self.chunk_rows:  # the last flush failed: retry it first
             self._flush()
-        order = self._order
-        sizes = (len(scalars), len(arrays), len(strings))
-        if sizes != (len(order.scalars), len(order.arrays), len(order.strings)):
-            raise RolloutSchemaError(
-                f"{self.folder}: rollout row {self.rows} has {sizes[0]} scalars, {sizes[1]}"
-                f" arrays and {sizes[2]} strings, expected {len(order.scalars)},"
-                f" {len(order.arrays)} and {len(order.strings)}; send the values in"
-                " writer.order"
-            )
         i = self._buffered
-        try:
-            if self._scalar_getter is not None:
-                self._packer.pack_into(self._record_bytes, i * self._packer.size, *scalars)
-            for (_, flat, width), values in zip(self._array_slots, arrays, strict=True):
-                start = i * width
-                flat[start : start + width] = values
-            for buffer, value in zip(self._string_buffers, strings, strict=True):
-                if not isinstance(value, str):
-                    raise TypeError(value)
-                buffer[i] = value
-        except Exception as error:
-            self._reject(self._as_row(scalars, arrays, strings), error)
-        self._stored(i)
-
-    def _as_row(
-        self, scalars: Sequence[Any], arrays: Sequence[np.ndarray], strings: Sequence[str]
-    ) -> dict[str, Any]:
-        """The dict of a row given by values, for the error message of a rejected one."""
-        order = self._order
-        row = dict(zip(order.scalars, scalars, strict=True))
-        row.update(zip(order.arrays, arrays, strict=True))
-        row.update(zip(order.strings, strings, strict=True))
-        return row
-
-    def _reject(self, row: Any, error: Exception) -> None:
-        """Raise the schema error for a row that could not be stored."""
-        # A half-stored row is harmless: it sits past the buffered count and is
-        # overwritten by the next row. A rejected first row fixes no schema.
-        mismatch = self._mismatch(row)
-        if self.rows == 0:
-            self._fields = None
-        raise RolloutSchemaError(
-            f"{self.folder}: rollout row {self.rows} {mismatch}; give every"
-            " row the keys, shapes and types of the first row"
-        ) from error
-
-    def _stored(self, i: int) -> None:
-        """Count the row just stored at buffer index `i`; write a part when the chunk is full."""
+        for key, buffer in self._buffers.items():
+            value = np.asarray(values[key])
+            buffer[:, i] = value if value.ndim == 0 else value.reshape(len(buffer), -1)
         self._buffered = i + 1
         if self._buffered == self.chunk_rows:
             self._flush()
 
-    def _mismatch(self, row: Any) -> str:
-        """Say which key of a rejected row differs from the schema (the slow path)."""
-        if not isinstance(row, Mapping):
-            return f"is a {type(row).__name__}, not a mapping"
-        expected = {field.key for field in self._fields or []}
-        missing = sorted(expected - row.keys())
-        extra = sorted(map(str, row.keys() - expected))
-        if missing or extra:
-            parts = []
-            if missing:
-                parts.append(f"lacks keys {missing[:_MAX_KEYS_SHOWN]}")
-            if extra:
-                parts.append(f"has new keys {extra[:_MAX_KEYS_SHOWN]}")
-            return " and ".join(parts)
-        for field in self._fields or []:
-            value = row[field.key]
-            if field.kind == "string":
-                ok = isinstance(value, str)
-            elif field.kind == "array":
-                ok = (
-                    isinstance(value, np.ndarray)
-                    and value.shape == (field.width,)
-                    and value.dtype == field.dtype
-                )
+    def _table(self, run: int, n: int) -> pa.Table:
+        """Run `run`'s first n buffered rows as an Arrow table, columns in schema order."""
+        arrays = []
+        for column in self.schemas[run]:
+            block = self._buffers[column.key][run, :n]
+            if column.kind == "string":
+                arrays.append(pa.array(column.categories).take(pa.array(block[:, 0])))
             else:
-                try:
-                    struct.pack("=" + _STRUCT_CODES[field.dtype], value)
-                    ok = True
-                except (struct.error, TypeError, OverflowError):
-                    ok = False
-            if not ok:
-                return (
-                    f"has {field.key!r} = {_show(value)}, expected {field.describe()} as in row 0"
+                arrays.extend(
+                    pa.array(np.ascontiguousarray(block[:, j])) for j in range(column.width)
                 )
-        return "could not be stored"
+        return pa.Table.from_arrays(arrays, schema=arrow_schema(self.schemas[run]))
 
-    # ---- writing parts
+    def _flush(self, runs: Sequence[int] | None = None) -> None:
+        """Write the buffered rows of the open runs (or of `runs`) as their next parts.
 
-    def _chunk_table(self) -> pa.Table:
-        """The buffered rows as an Arrow table, columns in first-row order."""
-        n = self._buffered
-        names: list[str] = []
-        arrays: list[pa.Array] = []
-        for field in self._fields or []:
-            if field.kind == "scalar":
-                columns = [self._record[field.key][:n]]
-            elif field.kind == "array":
-                columns = list(self._arrays[field.key][:n].T)
-            else:
-                columns = [self._strings[field.key][:n]]
-            for name, column in zip(field.columns, columns, strict=True):
-                names.append(name)
-                if field.kind == "string":
-                    arrays.append(pa.array(column, type=pa.string()))
-                else:
-                    arrays.append(pa.array(np.ascontiguousarray(column)))
-        return pa.Table.from_arrays(arrays, names=names)
-
-    def _flush(self) -> None:
-        """Write the buffered rows as the next part, then bump status.json's row count."""
-        if self._buffered == 0:
-            return
-        part = self._parts_dir / PART_NAME.format(index=self._parts)
-        _write_part(part, self._chunk_table())
-        self._parts += 1
-        self._rows_written += self._buffered
-        self._buffered = 0
-        write_status(self.folder, STATE_RUNNING, rows=self._rows_written)
-
-    def _merge(self) -> None:
-        """Stream the parts, in order, into one rollout.parquet, then remove them."""
-        parts = _part_paths(self._parts_dir)
-        if parts:
-            with _memory_handed_back():
-                self._merge_parts(parts)
-        shutil.rmtree(self._parts_dir)
-
-    def _merge_parts(self, parts: list[Path]) -> None:
-        """Write the parts' rows into rollout.parquet in fixed-size row groups."""
-        schema = _read_parquet(parts[0]).schema
-
-        def write(temp: Path) -> None:
-            with pq.ParquetWriter(
-                str(temp),
-                schema,
-                compression=ROLLOUT_COMPRESSION,
-                compression_level=ROLLOUT_COMPRESSION_LEVEL,
-                use_dictionary=_string_columns(schema),
-            ) as writer:
-                pending: pa.Table | None = None
-                for part in parts:
-                    table = _read_parquet(part)
-                    pending = table if pending is None else pa.concat_tables([pending, table])
-                    # Fixed-size row groups: the file depends on the rows only.
-                    while pending.num_rows >= MERGED_ROW_GROUP_ROWS:
-                        writer.write_table(pending.slice(0, MERGED_ROW_GROUP_ROWS))
-                        pending = pending.slice(MERGED_ROW_GROUP_ROWS)
-                if pending is not None and pending.num_rows:
-                    writer.write_table(pending)
-
-        _atomic_write(self.folder / ROLLOUT_FILE, write)
-
-    def close(self, finished: bool = True, error: str | None = None) -> None:
-        """Flush the last rows; then merge and mark finished, or mark failed with `error`.
-
-        Closing twice does nothing. If the flush or merge itself fails the run is marked
-        failed with that error (parts already written stay readable) and it propagates.
+        A run whose part is written is not written again if another run's write fails
+        (a full disk, say): the next append retries only the runs still unwritten.
         """
-        if self._closed:
+        n = self._buffered
+        if n == 0:
             return
-        self._closed = True
+        for run in np.flatnonzero(self.open) if runs is None else runs:
+            if self._flushed[run] == self._parts:
+                continue
+            folder = self.folders[run]
+            part = folder / PARTS_DIR / PART_NAME.format(index=self._parts)
+            _write_part(part, self._table(run, n))
+            self._flushed[run] = self._parts
+            self._written[run] += n
+            write_status(folder, STATE_RUNNING, rows=int(self._written[run]))
+        if runs is None:
+            self._parts += 1
+            self._buffered = 0
+
+    def close(self, run: int, finished: bool = True, error: str | None = None) -> None:
+        """Close one run: flush its rows; then merge and mark it finished, or mark it failed
+        with `error`. Closing twice does nothing. If the flush or merge itself fails the run
+        is marked failed with that error (its parts stay readable) and it propagates."""
+        if not self.open[run]:
+            return
+        folder = self.folders[run]
         try:
-            self._flush()
+            self._flush([run])
+            self.open[run] = False
             if finished:
-                self._merge()
+                _merge(folder)
         except BaseException as failure:
-            rows = self._rows_written
-            write_status(self.folder, STATE_FAILED, rows=rows, error=_one_line(failure))
+            self.open[run] = False
+            write_status(
+                folder, STATE_FAILED, rows=int(self._written[run]), error=_one_line(failure)
+            )
             raise
-        if finished:
-            write_status(self.folder, STATE_FINISHED, rows=self._rows_written)
-        else:
-            write_status(self.folder, STATE_FAILED, rows=self._rows_written, error=error)
+        state = STATE_FINISHED if finished else STATE_FAILED
+        write_status(folder, state, rows=int(self._written[run]), error=error)
 
-    def __enter__(self) -> RolloutWriter:
-        return self
-
-    def __exit__(
-        self,
-        exc_type: type[BaseException] | None,
-        exc: BaseException | None,
-        traceback: TracebackType | None,
-    ) -> None:
-        if exc is None:
-            self.close(finished=True)
-            return
-        message = f"{exc_type.__name__}: {_one_line(exc)}" if exc_type else _one_line(exc)
-        try:
-            self.close(finished=False, error=message)
-        except Exception as close_error:  # keep the original exception the one raised
-            exc.add_note(f"closing the rollout also failed: {_one_line(close_error)}")
+    def close_all(self, finished: bool = True, error: str | None = None) -> None:
+        """Close every run still open (the end of a batch, or a failure of all of it)."""
+        for run in np.flatnonzero(self.open):
+            self.close(int(run), finished, error)
 
 
-def _show(value: Any) -> str:
-    if isinstance(value, np.ndarray):
-        return f"a {value.dtype} array of shape {value.shape}"
-    return f"{value!r} ({type(value).__name__})"
+def _merge(folder: Path) -> None:
+    """Stream a run's parts, in order, into one rollout.parquet, then remove them."""
+    parts_dir = folder / PARTS_DIR
+    parts = _part_paths(parts_dir)
+    if parts:
+        with _memory_handed_back():
+            schema = _read_parquet(parts[0]).schema
+
+            def write(temp: Path) -> None:
+                with pq.ParquetWriter(
+                    str(temp),
+                    schema,
+                    compression=ROLLOUT_COMPRESSION,
+                    compression_level=ROLLOUT_COMPRESSION_LEVEL,
+                    use_dictionary=_string_columns(schema),
+                ) as writer:
+                    pending: pa.Table | None = None
+                    for part in parts:
+                        table = _read_parquet(part)
+                        pending = table if pending is None else pa.concat_tables([pending, table])
+                        # Fixed-size row groups: the file depends on the rows only.
+                        while pending.num_rows >= MERGED_ROW_GROUP_ROWS:
+                            writer.write_table(pending.slice(0, MERGED_ROW_GROUP_ROWS))
+                            pending = pending.slice(MERGED_ROW_GROUP_ROWS)
+                    if pending is not None and pending.num_rows:
+                        writer.write_table(pending)
+
+            _atomic_write(folder / ROLLOUT_FILE, write)
+    shutil.rmtree(parts_dir)
 
 
 # --------------------------------------------------------------------------- reading

@@ -20,12 +20,10 @@ import numpy as np
 
 from emorl.experiments import stats
 from emorl.experiments.figures import save
-from emorl.experiments.summary import MOODS
-from emorl.experiments.sweep import load_results
-
-REPORT_MD = "report.md"
-REPORT_HTML = "report.html"
-FIGURES = "figures"
+from emorl.experiments.folders import FIGURES_DIR as FIGURES
+from emorl.experiments.folders import REPORT_HTML, REPORT_MD
+from emorl.experiments.results import load_results
+from emorl.mind.emotions import MOODS
 
 METRICS = {
     "deaths_per_hour": "deaths / h",
@@ -45,8 +43,6 @@ class ReportConfig:
     """Deaths per hour within which two conditions count as equivalent (TOST) or one as
     no worse (non-inferiority): one death an hour is the smallest difference a user of
     the robot would care about."""
-    energy_margin: float = 0.05
-    """Mean energy within which two conditions count as equivalent."""
     alpha: float = stats.ALPHA
     """Significance level of every test."""
     settled_fraction: float = 0.5

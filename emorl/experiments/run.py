@@ -1,10 +1,14 @@
-"""`emorl run`: one headless run of the task under the mind, written to a run folder.
+"""`emorl run`: runs of the task under the mind, B at a time, each written to its run folder.
 
-The loop is the paper's: the mind sees the task's observations (what the
-robot senses) and answers with wheel commands through the dm_control
-environment's step. Each control step becomes one rollout row; the folder
-also gets the resolved config, metadata tying it to its exact model, a
-summary of the metrics and figures.
+The loop is the paper's: each mind sees its robot's observations (what the robot senses)
+and answers with wheel commands, and the physics of every robot advances one control step.
+`run_batch` advances B independent trials in lockstep in one process; `run` is the batch of
+one that `emorl run` makes. Each control step becomes one rollout row of each trial; each
+folder also gets the resolved config, metadata tying it to its exact model, a summary of
+the metrics and, optionally, figures.
+
+A trial whose physics blows up (a MuJoCo warning, NaN) or whose learner's values stop being
+finite is closed as failed with its error; the rest of its batch goes on, unaffected.
 """
 
 from __future__ import annotations
@@ -13,6 +17,7 @@ import datetime
 import importlib.metadata
 import platform
 import time
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -21,28 +26,56 @@ import numpy as np
 from tqdm import tqdm
 
 import emorl
-from emorl.experiments import kernels, records
+from emorl.experiments import folders, kernels, records
 from emorl.experiments.config import RunConfig, to_dict
 from emorl.experiments.summary import Tally, summarize
 from emorl.mind.behaviours import BEHAVIOURS
-from emorl.mind.controller import Mind, MindStep
-from emorl.mind.emotions import EMOTIONS, NEUTRAL
+from emorl.mind.controller import SELECTIONS, Mind, MindStep, choice_names
+from emorl.mind.emotions import EMOTIONS, MOODS
 from emorl.mind.sensations import SENSATIONS, BodyRanges
-from emorl.world.khepera import ARENA_XML, model_hash
-from emorl.world.task import Foraging, make_environment
+from emorl.world.khepera import Arena, load_arena
+from emorl.world.robots import Robots
+from emorl.world.task import Foraging, world_random
 
-NEUTRAL_NAME = "neutral"
-TIMING_FILE = "timing.json"
-"""Wall-clock figures, kept out of summary.json so that summaries are reproducible."""
-MODEL_FILE = "model.xml"
-"""The run's own MJCF, flattened: the viewer rebuilds the scene from it."""
 PROGRESS_EVERY = 250
-"""Control steps between progress-bar refreshes (5 s simulated): cheap and still lively."""
+"""Control steps between progress reports (5 s simulated): cheap and still lively."""
+
+SHARED_FIELDS = (
+    "duration",
+    "quick",
+    "quick_duration",
+    "record",
+    "chunk_rows",
+    "curve_window",
+    "task.model",
+    "task.control_timestep",
+    "task.light_model",
+    "task.spawn_rays",
+    "mind.sensations.stillness_window",
+    "mind.learner.hidden_units",
+    "mind.learner.replay_size",
+    "mind.learner.updates_per_decision",
+    "mind.learner.torch_threads",
+)
+"""The fields the trials of a batch must share: they set its length, its world, or the
+shape of its arrays. Every other field is a per-robot number or choice, so trials of
+different conditions can share a batch."""
 
 
-def flat_mjcf(config: RunConfig) -> str:
-    """The run's world as one self-contained MJCF (includes resolved), for replay."""
-    return mujoco.MjSpec.from_file(str(config.task.model or ARENA_XML)).to_xml()
+def batch_key(config: RunConfig) -> tuple:
+    """Trials with equal keys can run in one batch (`SHARED_FIELDS`, and as many choices)."""
+    values = []
+    for path in SHARED_FIELDS:
+        value: Any = config
+        for name in path.split("."):
+            value = getattr(value, name)
+        values.append(value)
+    return (*values, len(choice_names(config.mind)))
+
+
+class TrialFailed(RuntimeError):
+    """A trial stopped before its end (its physics blew up, its learner diverged); the
+    message is one line, and the run folder says the same."""
 
 
 def default_folder(seed: int) -> Path:
@@ -50,245 +83,264 @@ def default_folder(seed: int) -> Path:
     return Path("runs") / f"run-{seed}-{stamp}"
 
 
-def body_ranges(task: Foraging) -> BodyRanges:
-    """What the mind must know of the body, read from the task's compiled model."""
-    return BodyRanges(
-        ir_max=task.ir_max,
-        light_dark=task.light_dark,
-        light_bright=task.light_bright,
-        max_eating_rate=task.config.eating_rate,
-        full_speed=task.full_speed,
-    )
-
-
-def metadata(config: RunConfig, physics) -> dict[str, Any]:
+def metadata(config: RunConfig, arena: Arena, batch: int, position: int) -> dict[str, Any]:
     return {
         "emorl": emorl.__version__,
         "mujoco": mujoco.__version__,
         "dm_control": importlib.metadata.version("dm-control"),
-        "torch": importlib.metadata.version("torch"),
         "numpy": np.__version__,
         "python": platform.python_version(),
         "numeric_kernels": kernels.fingerprint(),
         "numeric_kernels_about": kernels.describe(),
-        "model_sha256": model_hash(physics),
+        "model_sha256": arena.sha256(),
         "seed": config.seed,
         "control_timestep": config.task.control_timestep,
-        "physics_timestep": float(physics.model.opt.timestep),
+        "physics_timestep": float(arena.model.opt.timestep),
         "behaviours": list(BEHAVIOURS),
         "emotions": list(EMOTIONS),
         "sensations": list(SENSATIONS),
+        "batch_size": batch,
+        "batch_position": position,
     }
 
 
-def _columns(keys: tuple[str, ...], values: np.ndarray):
-    """(column, value) pairs of a vector, one column per element.
-
-    A float64 vector goes through `tolist()`: Python floats are the same numbers and
-    make the same float64 columns as numpy scalars, and are several times faster to make.
-    """
-    if values.dtype == np.float64:
-        values = values.tolist()
-    return zip(keys, values, strict=True)
-
-
-def _same_bytes(a: Any, b: Any) -> bool:
-    """Whether two row values store alike: numbers as float64 bits, arrays as bytes."""
-    if isinstance(a, str) or isinstance(b, str):
-        return a == b
-    a, b = np.asarray(a), np.asarray(b)
-    if a.ndim == 0 and b.ndim == 0:
-        return np.float64(a).tobytes() == np.float64(b).tobytes()
-    return a.dtype == b.dtype and a.shape == b.shape and a.tobytes() == b.tobytes()
-
-
-def _agrees(row: dict[str, Any], order: records.RowOrder, values: tuple) -> bool:
-    """Whether `values` holds `row`'s values in the writer's `order`, kind by kind."""
-    kinds = (order.scalars, order.arrays, order.strings)
-    if tuple(map(len, values)) != tuple(map(len, kinds)):
-        return False
-    return all(
-        _same_bytes(row[key], value)
-        for keys, items in zip(kinds, values, strict=True)
-        for key, value in zip(keys, items, strict=True)
-    )
-
-
-class Recorder:
-    """Turns one control step into one rollout row (named, flat columns).
-
-    `write` sends the first row as the dict `row` makes, which fixes the columns, and
-    every later one as its values in the writer's order (`append_values`): the same row,
-    without a dict of 56 keys built and looked up again on every control step.
-    """
-
-    def __init__(self, mind: Mind, task: Foraging):
-        self.choices = mind.choices
-        self.emotion_names = (*EMOTIONS, NEUTRAL_NAME)
-        self.n_lamps = len(task.food.lit)
-        # Column names of the mind's vectors, made once instead of on every row.
-        self._sensation_keys = tuple(f"sensation_{name}" for name in SENSATIONS)
-        self._feeling_keys = tuple(f"feeling_{name}" for name in SENSATIONS)
-        self._hormone_keys = tuple(f"hormone_{name}" for name in SENSATIONS)
-        self._emotion_keys = tuple(f"emotion_{name}" for name in EMOTIONS)
-        self._q_keys = tuple(f"q_{name}" for name in self.choices)
-        self._by_values: bool | None = None  # None until the first row fixed the columns
-
-    def write(
-        self, writer: records.RolloutWriter, step: int, time_s: float, env, obs, command, m
-    ) -> None:
-        """Append this step's row to `writer`: `row`'s columns and values."""
-        if self._by_values:
-            writer.append_values(*self.values(step, time_s, env, obs, command, m))
-            return
-        row = self.row(step, time_s, env, obs, command, m)
-        writer.append(row)
-        if self._by_values is None:  # check `values` against `row` once, or keep to dicts
-            order = writer.order
-            values = self.values(step, time_s, env, obs, command, m)
-            self._by_values = order is not None and _agrees(row, order, values)
-
-    def values(self, step: int, time_s: float, env, obs, command, m) -> tuple[tuple, tuple, tuple]:
-        """`row`'s values as (scalars, arrays, strings), each in the order of its keys.
-
-        Vectors enter as `tolist()`: Python numbers pack into a column of the vector's own
-        dtype to the same bytes as its numpy scalars.
-        """
-        task = env.task
-        x, y, heading = env.physics.pose_floats()
-        food, counters = task.food, task.counters
-        scalars = (
-            step,
-            time_s,
-            x,
-            y,
-            heading,
-            obs["energy"][0],
-            obs["eating"][0],
-            obs["odour"][0],
-            obs["contact_force"][0],
-            bool(obs["bump"][0] > 0),
-            counters.deaths,
-            counters.collisions,
-            counters.eaten,
-            *m.sensations.tolist(),
-            *m.feelings.tolist(),
-            *m.hormones.tolist(),
-            *m.intensities.tolist(),
-            m.decision,
-            m.reward,
-            m.td_error,
-            *m.q.tolist(),
+def body_ranges(rules: Foraging) -> list[BodyRanges]:
+    """What each mind must know of its body, read from the task's compiled model and rules."""
+    return [
+        BodyRanges(
+            ir_max=rules.ir.max_counts,
+            light_dark=rules.light.dark,
+            light_bright=rules.light.bright,
+            max_eating_rate=float(rate),
+            full_speed=rules.full_speed,
         )
-        arrays = (
-            command,
-            obs["wheel_speeds"],
-            obs["ir"],
-            obs["light"],
-            food.lit,
-            food.energy,
-            food.window * task.dt,
-        )
-        strings = (self.emotion_names[m.dominant], self.choices[m.choice])
-        return scalars, arrays, strings
-
-    def row(self, step: int, time_s: float, env, obs, command, m: MindStep) -> dict[str, Any]:
-        task = env.task
-        x, y, heading = env.physics.pose_floats()  # Python floats: float64 columns, faster
-        food, counters = task.food, task.counters
-        row: dict[str, Any] = {
-            "step": step,
-            "time": time_s,
-            "x": x,
-            "y": y,
-            "heading": heading,
-            "command": command,
-            "wheel": obs["wheel_speeds"],
-            "ir": obs["ir"],
-            "light": obs["light"],
-            "energy": obs["energy"][0],
-            "eating": obs["eating"][0],
-            "odour": obs["odour"][0],
-            "contact_force": obs["contact_force"][0],
-            "bump": bool(obs["bump"][0] > 0),
-            "lamp_lit": food.lit,
-            "lamp_energy": food.energy,
-            "lamp_window": food.window * task.dt,
-            "deaths": counters.deaths,
-            "collisions": counters.collisions,
-            "eaten": counters.eaten,
-        }
-        row.update(_columns(self._sensation_keys, m.sensations))
-        row.update(_columns(self._feeling_keys, m.feelings))
-        row.update(_columns(self._hormone_keys, m.hormones))
-        row.update(_columns(self._emotion_keys, m.intensities))
-        row["dominant"] = self.emotion_names[m.dominant]
-        row["behaviour"] = self.choices[m.choice]
-        row["decision"] = m.decision
-        row["reward"] = m.reward
-        row["td_error"] = m.td_error
-        row.update(_columns(self._q_keys, m.q))
-        return row
+        for rate in rules.eating_rate
+    ]
 
 
-def run(config: RunConfig, on_start=None) -> Path:
-    """Run one experiment to completion; returns the run folder.
+def rollout_row(
+    step: int, rules: Foraging, rows: np.ndarray, obs: dict, command: np.ndarray, m: MindStep
+) -> dict[str, Any]:
+    """One rollout row of every run: the state before this control step's physics."""
+    food, counters, layout = rules.food, rules.counters, rules.layout
+    position = layout.position(rows)
+    return {
+        "step": step,
+        "time": step * rules.dt,
+        "x": position[:, 0],
+        "y": position[:, 1],
+        "heading": layout.heading(rows),
+        "command": command,
+        "wheel": obs["wheel_speeds"],
+        "ir": obs["ir"],
+        "light": obs["light"],
+        "energy": obs["energy"],
+        "eating": obs["eating"],
+        "odour": obs["odour"],
+        "contact_force": obs["contact_force"],
+        "bump": obs["bump"] > 0.0,
+        "lamp_lit": food.lit,
+        "lamp_energy": food.energy,
+        "lamp_window": food.window * rules.dt,
+        "deaths": counters.deaths,
+        "collisions": counters.collisions,
+        "eaten": counters.eaten,
+        "sensation": m.sensations,
+        "feeling": m.feelings,
+        "hormone": m.hormones,
+        "emotion": m.intensities,
+        "dominant": m.dominant % len(MOODS),
+        "behaviour": m.choice,
+        "decision": m.decision,
+        "reward": m.reward,
+        "td_error": m.td_error,
+        "q": m.q,
+    }
+
+
+def run(config: RunConfig, on_start: Callable[[Path], None] | None = None) -> Path:
+    """One run to completion (a batch of one); returns the run folder, or raises its error.
 
     `on_start(folder)` is called once the folder exists (the live viewer uses it).
     """
     folder = Path(config.out) if config.out else default_folder(config.seed)
-    env = make_environment(config.task, seed=config.seed)  # a bad model stops us here
-    records.create_run_folder(folder, overwrite=config.overwrite)
-    records.write_json(folder / records.CONFIG_FILE, to_dict(config))
-    writer = records.RolloutWriter(folder, chunk_rows=config.chunk_rows)
-    try:
-        records.write_json(folder / records.METADATA_FILE, metadata(config, env.physics))
-        (folder / MODEL_FILE).write_text(flat_mjcf(config))
-        if on_start is not None:
-            on_start(folder)
-        tally, wall = simulate(env, config, writer if config.record else None)
-    except BaseException as err:
-        writer.close(finished=False, error=f"{type(err).__name__}: {err}")
-        raise
-    writer.close(finished=True)
-    records.write_json(folder / records.SUMMARY_FILE, summarize(tally, env.task, config))
-    steps = tally.steps
-    records.write_json(
-        folder / TIMING_FILE,
-        {"wall_seconds": wall, "steps": steps, "steps_per_second": steps / max(wall, 1e-9)},
-    )
-    if config.figures:
-        from emorl.experiments.figures import draw  # matplotlib only when drawing
-
-        draw(folder / records.FIGURES_DIR, tally, config)
+    (error,) = run_batch([config], [folder], on_start=on_start, progress=config.progress)
+    if error is not None:
+        raise TrialFailed(f"{folder}: {error}")
     return folder
 
 
-def simulate(env, config: RunConfig, writer: records.RolloutWriter | None) -> tuple[Tally, float]:
-    """The control loop: the mind acts through the environment's step, for the whole run."""
-    timestep = env.reset()
-    task = env.task
-    mind = Mind(config.mind, body_ranges(task), task.sensor_angles, task.dt, seed=config.seed)
-    recorder = Recorder(mind, task)
-    n_steps = int(round(config.length / task.dt))
-    tally = Tally(mind.choices, task.dt, config.curve_window)
-    bar = tqdm(total=n_steps, unit="step", disable=not config.progress, mininterval=0.5)
-    obs = timestep.observation
-    started = time.perf_counter()
-    for step in range(n_steps):
-        command, m = mind.act(obs)
-        if writer is not None:
-            recorder.write(writer, step, step * task.dt, env, obs, command, m)
-        tally.add(obs, m, task.counters)
-        obs = env.step(command).observation
-        if (step + 1) % PROGRESS_EVERY == 0:
-            bar.update(PROGRESS_EVERY)
-            dominant = EMOTIONS[m.dominant] if m.dominant != NEUTRAL else NEUTRAL_NAME
-            bar.set_postfix_str(
-                f"t={(step + 1) * task.dt:.0f}s energy={obs['energy'][0]:.2f} "
-                f"deaths={task.counters.deaths} {dominant}",
-                refresh=False,
+def run_batch(
+    configs: Sequence[RunConfig],
+    trial_folders: Sequence[Path],
+    threads: int = 1,
+    on_start: Callable[[Path], None] | None = None,
+    progress: bool | Callable[[int], None] = False,
+) -> list[str | None]:
+    """Run B trials in lockstep, each into its own folder; returns each one's error or None.
+
+    A bad config or model stops the whole batch before any folder is touched. `progress`
+    shows a bar of robot-steps, or is called with each new count of robot-steps.
+    """
+    configs, trial_folders = list(configs), [Path(f) for f in trial_folders]
+    keys = {batch_key(c) for c in configs}
+    if len(keys) != 1:
+        raise ValueError("a batch mixes trials that differ in a shared field (SHARED_FIELDS)")
+    first = configs[0]
+    arena = load_arena(first.task.model or None)  # a bad model stops us here
+    substeps = first.task.substeps(arena.model.opt.timestep)
+    for config, folder in zip(configs, trial_folders, strict=True):
+        records.create_run_folder(folder, overwrite=config.overwrite)
+    for b, (config, folder) in enumerate(zip(configs, trial_folders, strict=True)):
+        records.write_json(folder / folders.CONFIG_FILE, to_dict(config))
+        records.write_json(folder / folders.METADATA_FILE, metadata(config, arena, len(configs), b))
+        (folder / folders.MODEL_FILE).write_text(arena.xml)
+    if on_start is not None:
+        for folder in trial_folders:
+            on_start(folder)
+    batch = None
+    try:
+        batch = Batch(arena, configs, trial_folders, substeps, threads)
+        wall = batch.simulate(progress)
+    except BaseException as err:  # the whole batch failed: every open trial says why
+        message = f"{type(err).__name__}: {' '.join(str(err).split())}"
+        if batch is not None and batch.writer is not None:
+            batch.writer.close_all(finished=False, error=message)
+        else:
+            for folder in trial_folders:
+                records.write_status(folder, folders.STATE_FAILED, error=message)
+        raise
+    finally:
+        if batch is not None:
+            batch.robots.close()
+    return batch.finish(wall)
+
+
+class Batch:
+    """The world, the rules, the minds, the tally and the recorder of B trials."""
+
+    def __init__(
+        self,
+        arena: Arena,
+        configs: list[RunConfig],
+        trial_folders: list[Path],
+        substeps: int,
+        threads: int,
+    ):
+        self.configs, self.folders = configs, trial_folders
+        seeds = [c.seed for c in configs]
+        first = configs[0]
+        self.robots = Robots(arena, len(configs), substeps, threads)
+        self.rules = Foraging(arena, [c.task for c in configs], world_random(seeds))
+        self.obs = self.rules.reset(self.robots)
+        self.mind = Mind(
+            [c.mind for c in configs], body_ranges(self.rules), self.rules.sensor_angles,
+            self.rules.dt, seeds,
+        )  # fmt: skip
+        self.learned = self.mind.selection == SELECTIONS.index("learned")
+        self.tally = Tally(self.mind.choices, self.rules.dt, first.curve_window)
+        self.writer = None
+        if first.record:
+            schemas = [records.rollout_schema(c, arena.n_lamps) for c in self.mind.choices]
+            self.writer = records.RolloutWriter(trial_folders, schemas, first.chunk_rows)
+        self.steps = int(round(first.length / self.rules.dt))
+        self.errors: list[str | None] = [None] * len(configs)
+        """Why each trial stopped early (None while it runs)."""
+        self.running = np.ones(len(configs), dtype=bool)
+
+    def simulate(self, progress: bool | Callable[[int], None]) -> float:
+        """The control loop for the whole run length; returns the wall-clock seconds."""
+        rules, robots, mind, writer = self.rules, self.robots, self.mind, self.writer
+        n = len(self.configs)
+        bar = None
+        if progress is True:
+            bar = tqdm(total=self.steps * n, unit="robot-step", mininterval=0.5, unit_scale=True)
+        obs = self.obs
+        started = time.perf_counter()
+        # A trial that fails goes on being computed beside the others, on its last readings,
+        # and its numbers may overflow: that is reported once, as its error, not as warnings.
+        with np.errstate(all="ignore"):
+            for step in range(self.steps):
+                command, m = mind.act(obs)
+                if writer is not None:
+                    writer.append(rollout_row(step, rules, robots.rows, obs, command, m))
+                self.tally.add(obs, m, rules.counters)
+                robots.step(rules.clip(np.where(self.running[:, None], command, 0.0)))
+                obs = rules.after_step(robots)
+                self._check(m)
+                if not self.running.any():
+                    break
+                self._progress(step, bar, progress, obs, m)
+        if bar is not None:
+            bar.update(self.steps * n - bar.n)
+            bar.close()
+        elif callable(progress):
+            progress((self.steps % PROGRESS_EVERY) * n)
+        return time.perf_counter() - started
+
+    def _progress(self, step: int, bar, progress, obs: dict, m: MindStep) -> None:
+        if (step + 1) % PROGRESS_EVERY:
+            return
+        n = len(self.configs)
+        if bar is not None:
+            bar.update(PROGRESS_EVERY * n)
+            bar.set_postfix_str(self._postfix(step + 1, obs, m), refresh=False)
+        elif callable(progress):
+            progress(PROGRESS_EVERY * n)
+
+    def _postfix(self, steps: int, obs: dict, m: MindStep) -> str:
+        t = steps * self.rules.dt
+        if len(self.configs) > 1:
+            return f"t={t:.0f}s deaths={int(self.rules.counters.deaths.sum())}"
+        mood = MOODS[int(m.dominant[0])]
+        return (
+            f"t={t:.0f}s energy={obs['energy'][0]:.2f} "
+            f"deaths={int(self.rules.counters.deaths[0])} {mood}"
+        )
+
+    def _check(self, m: MindStep) -> None:
+        """Close the trials that failed this step: physics blown up, learner values not finite."""
+        values_lost = self.learned & ~np.all(np.isfinite(m.q), axis=1)
+        for b in np.flatnonzero(self.running):
+            error = self.robots.failed[b]
+            if error is None and values_lost[b]:
+                seconds = self.tally.steps * self.rules.dt
+                error = (
+                    f"the learner's Q values stopped being finite at t = {seconds:.2f} s:"
+                    " lower mind.learner.learning_rate"
+                )
+            if error is not None:
+                self.errors[b], self.running[b] = error, False
+                self.robots.failed[b] = error  # its physics stops too
+                if self.writer is not None:
+                    self.writer.close(int(b), finished=False, error=error)
+                else:
+                    records.write_status(self.folders[b], folders.STATE_FAILED, error=error)
+
+    def finish(self, wall: float) -> list[str | None]:
+        """Close the finished trials: merged rollout, summary, timing, figures."""
+        n = len(self.configs)
+        for b in np.flatnonzero(self.running):
+            folder, config = self.folders[b], self.configs[b]
+            if self.writer is not None:
+                self.writer.close(int(b), finished=True)
+            else:
+                records.write_status(folder, folders.STATE_FINISHED)
+            records.write_json(
+                folder / folders.SUMMARY_FILE, summarize(self.tally, self.rules.counters, int(b))
             )
-    bar.update(n_steps - bar.n)
-    bar.close()
-    return tally, time.perf_counter() - started
+            robot_steps = self.tally.steps * n
+            records.write_json(
+                folder / folders.TIMING_FILE,
+                {
+                    "wall_seconds": wall,
+                    "steps": self.tally.steps,
+                    "batch_size": n,
+                    "robot_steps_per_second": robot_steps / max(wall, 1e-9),
+                },
+            )
+            if config.figures:
+                from emorl.experiments.figures import draw  # matplotlib only when drawing
+
+                draw(folder)
+        return self.errors

@@ -1,126 +1,118 @@
-"""The metrics of a run, accumulated step by step so no rollout needs re-reading.
+"""The metrics of B runs, accumulated step by step so that no rollout needs re-reading.
 
-`Tally` sees every control step; `summarize` turns it into `summary.json`:
-deaths, collisions, energy eaten, behaviour switches and decisions per
-simulated hour, mean energy, the share of time under each dominant emotion,
+`Tally` sees every control step of every run of a batch; `summarize` turns one run's row
+of it into `summary.json`: deaths, collisions, energy eaten, behaviour switches and
+decisions per simulated hour, mean energy, the share of time under each dominant emotion,
 and a learning curve (the same metrics per window of simulated time).
 """
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from typing import Any
 
 import numpy as np
 
 from emorl.mind.controller import MindStep
-from emorl.mind.emotions import EMOTIONS
-from emorl.world.task import Counters, Foraging
+from emorl.mind.emotions import MOODS
+from emorl.world.task import Counters
 
 HOUR = 3600.0
-SAMPLE_PERIOD = 1.0
-"""Seconds between the samples kept for figures: a 1 h run keeps 3600 points."""
-MOODS = (*EMOTIONS, "neutral")
-"""Dominant-emotion labels; index -1 (NEUTRAL) is the last one."""
+
+
+def one_hot(index: np.ndarray, n: int) -> np.ndarray:
+    """(B, n) int64 rows with a 1 at each robot's index (index -1 is the last column)."""
+    return (np.asarray(index)[:, None] % n == np.arange(n)).astype(np.int64)
 
 
 class Tally:
-    """Running sums over a run, plus a downsampled trace for the figures."""
+    """Running sums over B runs (one row each), and each run's learning curve."""
 
-    def __init__(self, choices: tuple[str, ...], dt: float, window: float):
-        self.choices, self.dt = choices, dt
+    def __init__(self, choices: Sequence[tuple[str, ...]], dt: float, window: float):
+        n = len(choices)
+        self.choices, self.dt = list(choices), dt
         self.window_steps = max(1, round(window / dt))
-        self.sample_steps = max(1, round(SAMPLE_PERIOD / dt))
         self.steps = 0
-        self.energy_sum = 0.0
-        self.reward_sum = 0.0
-        self.mood_steps = np.zeros(len(MOODS), dtype=np.int64)
-        self.choice_steps = np.zeros(len(choices), dtype=np.int64)
-        self.switches = 0
-        self.decisions = 0
-        self.mood_changes = 0
-        self._last_choice = -1
-        self._last_mood = None
-        self._window = [0.0, 0.0, 0.0]  # energy sum, reward sum, steps
-        self._window_start = Counters()
-        self.curve: list[dict[str, float]] = []
-        self.trace: dict[str, list] = {k: [] for k in ("time", "energy", "dominant", "choice")}
-        self.trace["intensities"] = []
+        self.energy_sum, self.reward_sum = np.zeros(n), np.zeros(n)
+        self.mood_steps = np.zeros((n, len(MOODS)), dtype=np.int64)
+        self.choice_steps = np.zeros((n, len(choices[0])), dtype=np.int64)
+        self.switches, self.decisions, self.mood_changes = (np.zeros(n, np.int64) for _ in "abc")
+        self._last_choice = np.full(n, -1)
+        self._last_mood = np.full(n, -1)
+        self._window_energy, self._window_reward = np.zeros(n), np.zeros(n)
+        self._window_start: Counters | None = None
+        self.curves: list[list[dict[str, float]]] = [[] for _ in range(n)]
 
     def add(self, obs: Mapping[str, np.ndarray], m: MindStep, counters: Counters) -> None:
-        energy = float(obs["energy"][0])
+        if self._window_start is None:
+            self._window_start = counters.copy()
+        energy = obs["energy"]
         self.energy_sum += energy
         self.reward_sum += m.reward
-        self.mood_steps[m.dominant] += 1
-        self.choice_steps[m.choice] += 1
+        self.mood_steps += one_hot(m.dominant, len(MOODS))
+        self.choice_steps += one_hot(m.choice, self.choice_steps.shape[1])
         self.decisions += m.decision
-        if m.choice != self._last_choice and self._last_choice >= 0:
-            self.switches += 1
-        self._last_choice = m.choice
-        if self._last_mood is not None and m.dominant != self._last_mood:
-            self.mood_changes += 1
-        self._last_mood = m.dominant
-        window = self._window  # energy sum, reward sum, steps: Python floats, the same sums
-        window[0] += energy
-        window[1] += m.reward
-        window[2] += 1.0
-        if self.steps % self.sample_steps == 0:
-            trace = self.trace
-            trace["time"].append(self.steps * self.dt)
-            trace["energy"].append(energy)
-            trace["dominant"].append(m.dominant)
-            trace["choice"].append(m.choice)
-            trace["intensities"].append(m.intensities.copy())
+        self.switches += (m.choice != self._last_choice) & (self._last_choice >= 0)
+        self._last_choice = m.choice.copy()
+        if self.steps:
+            self.mood_changes += m.dominant != self._last_mood
+        self._last_mood = m.dominant.copy()
+        self._window_energy += energy
+        self._window_reward += m.reward
         self.steps += 1
         if self.steps % self.window_steps == 0:
             self._close_window(counters)
 
     def _close_window(self, counters: Counters) -> None:
-        energy, reward, n = self._window
-        start = self._window_start
+        n, start = self.window_steps, self._window_start
         hours = n * self.dt / HOUR
-        self.curve.append(
-            {
+        rates = {
+            "deaths_per_hour": (counters.deaths - start.deaths) / hours,
+            "collisions_per_hour": (counters.collisions - start.collisions) / hours,
+            "eaten_per_hour": (counters.eaten - start.eaten) / hours,
+        }
+        for run, curve in enumerate(self.curves):
+            point = {
                 "time": self.steps * self.dt,
-                "mean_energy": energy / n,
-                "mean_reward": reward / n,
-                "deaths_per_hour": (counters.deaths - start.deaths) / hours,
-                "collisions_per_hour": (counters.collisions - start.collisions) / hours,
-                "eaten_per_hour": (counters.eaten - start.eaten) / hours,
+                "mean_energy": float(self._window_energy[run] / n),
+                "mean_reward": float(self._window_reward[run] / n),
             }
-        )
-        self._window = [0.0, 0.0, 0.0]
-        self._window_start = Counters(**vars(counters))
+            point.update({name: float(value[run]) for name, value in rates.items()})
+            curve.append(point)
+        self._window_energy = np.zeros(len(self.curves))
+        self._window_reward = np.zeros(len(self.curves))
+        self._window_start = counters.copy()
 
 
-def summarize(tally: Tally, task: Foraging, config) -> dict[str, Any]:
-    """The run's metrics, all rates per simulated hour."""
-    counters = task.counters
+def summarize(tally: Tally, counters: Counters, run: int) -> dict[str, Any]:
+    """One run's metrics, all rates per simulated hour."""
+    steps = max(1, tally.steps)
     seconds = tally.steps * tally.dt
     hours = seconds / HOUR
+    deaths, collisions = int(counters.deaths[run]), int(counters.collisions[run])
+    eaten = float(counters.eaten[run])
     return {
         "simulated_seconds": seconds,
         "steps": tally.steps,
-        "deaths": counters.deaths,
-        "collisions": counters.collisions,
-        "bumps": counters.bumps,
-        "energy_eaten": counters.eaten,
-        "deaths_per_hour": counters.deaths / hours,
-        "collisions_per_hour": counters.collisions / hours,
-        "eaten_per_hour": counters.eaten / hours,
-        "switches_per_hour": tally.switches / hours,
-        "decisions_per_hour": tally.decisions / hours,
-        "emotion_changes_per_hour": tally.mood_changes / hours,
-        "mean_emotion_episode": seconds / (tally.mood_changes + 1),
-        "mean_energy": tally.energy_sum / max(1, tally.steps),
-        "mean_reward": tally.reward_sum / max(1, tally.steps),
+        "deaths": deaths,
+        "collisions": collisions,
+        "bumps": int(counters.bumps[run]),
+        "energy_eaten": eaten,
+        "deaths_per_hour": deaths / hours,
+        "collisions_per_hour": collisions / hours,
+        "eaten_per_hour": eaten / hours,
+        "switches_per_hour": int(tally.switches[run]) / hours,
+        "decisions_per_hour": int(tally.decisions[run]) / hours,
+        "emotion_changes_per_hour": int(tally.mood_changes[run]) / hours,
+        "mean_emotion_episode": seconds / (int(tally.mood_changes[run]) + 1),
+        "mean_energy": float(tally.energy_sum[run] / steps),
+        "mean_reward": float(tally.reward_sum[run] / steps),
         "time_per_emotion": {
-            mood: float(n) / max(1, tally.steps)
-            for mood, n in zip(MOODS, tally.mood_steps, strict=True)
+            mood: float(n) / steps for mood, n in zip(MOODS, tally.mood_steps[run], strict=True)
         },
         "time_per_behaviour": {
-            name: float(n) / max(1, tally.steps)
-            for name, n in zip(tally.choices, tally.choice_steps, strict=True)
+            name: float(n) / steps
+            for name, n in zip(tally.choices[run], tally.choice_steps[run], strict=True)
         },
-        "learning_curve": tally.curve,
+        "learning_curve": tally.curves[run],
     }

@@ -1,33 +1,38 @@
-"""`emorl sweep`: conditions x seeds, run in parallel, resumable, then reported.
+"""`emorl sweep`: conditions x seeds, packed into batches, run in parallel, resumable.
 
-One pure function, `run_trial`, runs one trial from its description and
-returns its summary; the serial, process-pool and Ray backends all call it,
-so a trial's result never depends on where it ran. A sweep folder holds
-`sweep.json` (the spec and the trial list) and one run folder per trial
-under `trials/`. Rerunning the same sweep skips finished trials and reruns
-unfinished ones; a trial that fails is recorded with its error and the sweep
-goes on.
+A sweep's trials are planned first (`plan`), then packed into batches: trials that share
+the fields a batch must share (`run.SHARED_FIELDS`: length, world, array shapes) go in one
+batch, whatever their condition, up to `batch_size` robots; each batch runs in one process
+(`run_batch`) on the serial, process-pool or Ray backend. A trial's result never depends on
+where it ran, nor on its batch (tests/test_determinism.py). A sweep folder holds
+`sweep.json` (the spec and the trial list) and one run folder per trial under `trials/`.
+Rerunning the same sweep skips finished trials and reruns unfinished ones, in new batches;
+a trial that fails is recorded with its error and the sweep goes on.
 """
 
 from __future__ import annotations
 
 import dataclasses
 import itertools
-import os
+import math
 import tempfile
+import time
 import traceback
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any, Literal
 
-from emorl.experiments import records
+from emorl.experiments import folders, records
 from emorl.experiments.config import RunConfig, field_paths, replace
 from emorl.experiments.presets import PRESETS
-
-SWEEP_FILE = "sweep.json"
-TRIALS_DIR = "trials"
+from emorl.experiments.results import load_results
+from emorl.world.robots import cores
 
 Backend = Literal["process", "serial", "ray"]
+
+DEFAULT_BATCH_SIZE = 32
+"""Robots per batch: past 32 the loop's cost per robot-step hardly falls (docs/performance.md),
+while smaller batches let the workers share a sweep's trials evenly."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -49,13 +54,28 @@ class SweepConfig:
     backend: Backend = "process"
     """'process' (local processes), 'serial' (one after another, in this process) or 'ray'."""
     workers: int = 0
-    """Parallel trials; 0 means one per core."""
+    """Batches run in parallel; 0 means one per core."""
+    batch_size: int = DEFAULT_BATCH_SIZE
+    """Most trials (robots) one process advances in lockstep. Not part of any trial's
+    identity: a resumed sweep may pack its trials differently."""
+    threads: int = 1
+    """Physics threads per batch (MuJoCo steps its robots on them); with one worker per
+    core, one thread each uses every core."""
+    figures: bool = False
+    """Draw each trial's figures as it ends (about 2 s each); `emorl figures SWEEP` draws
+    them afterwards."""
     ray_address: str = ""
     """Ray cluster address; empty starts a local Ray for this sweep."""
     report: bool = True
     """Write the report when the sweep ends."""
     progress: bool = True
-    """Show a progress bar over trials."""
+    """Show a progress bar over robot-steps."""
+
+    def __post_init__(self):
+        if self.batch_size < 1:
+            raise ValueError(f"batch_size = {self.batch_size}: need at least 1 trial per batch")
+        if self.threads < 1:
+            raise ValueError(f"threads = {self.threads}: need at least 1 physics thread")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -67,6 +87,10 @@ class Trial:
     folder: str
     changes: dict[str, Any]
     """Dotted config fields this trial sets (condition, sweep-wide settings, seed, out)."""
+
+    @property
+    def config(self) -> RunConfig:
+        return replace(RunConfig(), self.changes)
 
 
 def _parse_item(item: str, what: str) -> tuple[str, str]:
@@ -124,8 +148,9 @@ def plan(spec: SweepConfig) -> list[Trial]:
     for name, changes in conditions(spec).items():
         safe = "".join(c if c.isalnum() or c in "-_=.," else "_" for c in name)
         for seed in range(spec.seeds):
-            folder = root / TRIALS_DIR / safe / f"seed-{seed}"
+            folder = root / folders.TRIALS_DIR / safe / f"seed-{seed}"
             trial_changes = {
+                "figures": spec.figures,
                 **changes,
                 **fixed,
                 "seed": seed,
@@ -138,32 +163,57 @@ def plan(spec: SweepConfig) -> list[Trial]:
     return trials
 
 
-def run_trial(trial: Trial) -> dict[str, Any]:
-    """Run one trial (pure: its result depends only on its description).
+def _failure(trial: Trial, error: str, trace: str = "") -> dict[str, Any]:
+    """A failed trial's result, its error also left where the report will look for it."""
+    folder = Path(trial.folder)
+    rows = 0
+    if (folder / folders.STATUS_FILE).exists():
+        try:
+            status = records.read_status(folder)
+        except records.RunFolderError:
+            status = {}
+        if status.get("state") == folders.STATE_FAILED and status.get("error"):
+            error = status["error"]  # the trial's own reason, written as it failed
+        rows = status.get("rows", 0)
+    folder.mkdir(parents=True, exist_ok=True)
+    records.write_status(folder, folders.STATE_FAILED, rows, error)
+    result = {"condition": trial.condition, "seed": trial.seed, "folder": trial.folder}
+    return {**result, "error": error, "traceback": trace}
 
-    Returns {"condition", "seed", "folder", "summary"} or, when the trial failed,
-    "error" instead of "summary"; a failure never escapes, so sweeps go on.
+
+def run_trials(
+    trials: list[Trial], threads: int = 1, progress: Callable[[int], None] | None = None
+) -> list[dict[str, Any]]:
+    """Run one batch of trials (pure: each result depends only on its trial's description).
+
+    Returns, per trial, {"condition", "seed", "folder", "summary"} or, when the trial
+    failed, "error" instead of "summary"; a failure never escapes, so sweeps go on.
     """
-    from emorl.experiments.run import run
+    from emorl.experiments.run import run_batch
 
-    result: dict[str, Any] = {
-        "condition": trial.condition,
-        "seed": trial.seed,
-        "folder": trial.folder,
-    }
     try:
-        folder = run(replace(RunConfig(), trial.changes))
-        result["summary"] = records.read_json(folder / records.SUMMARY_FILE)
-    except Exception as err:  # recorded with the trial, the sweep goes on
-        result["error"] = f"{type(err).__name__}: {err}"
-        result["traceback"] = traceback.format_exc(limit=5)
-        folder = Path(trial.folder)  # leave the error where the report will look for it
-        rows = 0
-        if (folder / records.STATUS_FILE).exists():
-            rows = records.read_status(folder).get("rows", 0)
-        folder.mkdir(parents=True, exist_ok=True)
-        records.write_status(folder, records.STATE_FAILED, rows, result["error"])
-    return result
+        errors = run_batch(
+            [t.config for t in trials], [Path(t.folder) for t in trials], threads,
+            progress=progress or False,
+        )  # fmt: skip
+    except Exception as err:  # the whole batch failed: every trial is recorded with why
+        message = f"{type(err).__name__}: {' '.join(str(err).split())}"
+        trace = traceback.format_exc(limit=5)
+        return [_failure(t, message, trace) for t in trials]
+    out = []
+    for trial, error in zip(trials, errors, strict=True):
+        if error is not None:
+            out.append(_failure(trial, error))
+            continue
+        summary = records.read_json(Path(trial.folder) / folders.SUMMARY_FILE)
+        out.append({"condition": trial.condition, "seed": trial.seed, "folder": trial.folder,
+                    "summary": summary})  # fmt: skip
+    return out
+
+
+def run_trial(trial: Trial) -> dict[str, Any]:
+    """One trial alone: a batch of one."""
+    return run_trials([trial])[0]
 
 
 def finished_result(trial: Trial) -> dict[str, Any] | None:
@@ -172,36 +222,67 @@ def finished_result(trial: Trial) -> dict[str, Any] | None:
     try:
         if not records.run_is_finished(folder):
             return None
-        summary = records.read_json(folder / records.SUMMARY_FILE)
-        config = records.read_json(folder / records.CONFIG_FILE)
+        summary = records.read_json(folder / folders.SUMMARY_FILE)
+        config = records.read_json(folder / folders.CONFIG_FILE)
     except records.RunFolderError:
         return None
-    expected = records.json_bytes(dataclasses.asdict(replace(RunConfig(), trial.changes)))
+    expected = records.json_bytes(dataclasses.asdict(trial.config))
     if records.json_bytes(config) != expected:
         return None  # the sweep changed since this trial ran
     return {"condition": trial.condition, "seed": trial.seed, "folder": trial.folder,
             "summary": summary}  # fmt: skip
 
 
-def _serial(trials: list[Trial]) -> Iterator[dict[str, Any]]:
+def batches(trials: list[Trial], size: int, workers: int) -> list[list[Trial]]:
+    """Pack trials into batches: those that can share one (`run.batch_key`), in plan order,
+    split evenly into batches of at most `size`, and into at least `workers` batches where
+    there are enough trials, so that every worker has work."""
+    from emorl.experiments.run import batch_key
+
+    groups: dict[tuple, list[Trial]] = {}
     for trial in trials:
-        yield run_trial(trial)
+        groups.setdefault(batch_key(trial.config), []).append(trial)
+    total = len(trials)
+    out = []
+    for group in groups.values():
+        share = math.ceil(workers * len(group) / total) if total else 1
+        n = min(len(group), max(math.ceil(len(group) / size), share))
+        bounds = [round(i * len(group) / n) for i in range(n + 1)]
+        out += [group[a:b] for a, b in itertools.pairwise(bounds)]
+    return out
 
 
-def _processes(trials: list[Trial], workers: int) -> Iterator[dict[str, Any]]:
+def _steps(batch: list[Trial]) -> int:
+    """Robot-steps a batch takes (its progress total)."""
+    config = batch[0].config
+    return len(batch) * int(round(config.length / config.task.control_timestep))
+
+
+def _serial(work: list[list[Trial]], threads: int, progress) -> Iterator[list[dict[str, Any]]]:
+    for batch in work:
+        yield run_trials(batch, threads, progress)
+
+
+def _processes(work, threads: int, workers: int, progress) -> Iterator[list[dict[str, Any]]]:
     import multiprocessing
-    from concurrent.futures import ProcessPoolExecutor, as_completed
+    from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 
     context = multiprocessing.get_context("spawn")  # fresh interpreters: no inherited state
-    with ProcessPoolExecutor(max_workers=workers, mp_context=context) as pool:
-        futures = [pool.submit(run_trial, t) for t in trials]
-        for future in as_completed(futures):
-            yield future.result()
+    with context.Manager() as manager, ProcessPoolExecutor(workers, mp_context=context) as pool:
+        queue = manager.Queue()
+        pending = {pool.submit(run_trials, batch, threads, queue.put) for batch in work}
+        while pending:
+            done, pending = wait(pending, timeout=0.5, return_when=FIRST_COMPLETED)
+            while not queue.empty():
+                progress(queue.get())
+            for future in done:
+                yield future.result()
 
 
-def _ray(trials: list[Trial], workers: int, address: str) -> Iterator[dict[str, Any]]:
+def _ray(work, threads: int, workers: int, address: str, progress):
     try:
         import ray
+        from ray.util.queue import Queue
     except ImportError:
         raise ValueError("the ray backend needs Ray: pip install 'emorl[ray]'") from None
     started_here = not ray.is_initialized()
@@ -209,13 +290,17 @@ def _ray(trials: list[Trial], workers: int, address: str) -> Iterator[dict[str, 
         if address:
             ray.init(address=address, log_to_driver=False)
         else:
-            ray.init(num_cpus=workers, include_dashboard=False, log_to_driver=False)
+            ray.init(num_cpus=workers * threads, include_dashboard=False, log_to_driver=False)
     try:
-        remote = ray.remote(num_cpus=1)(run_trial)
-        pending = [remote.remote(t) for t in trials]
+        queue = Queue()
+        remote = ray.remote(num_cpus=threads)(run_trials)
+        pending = [remote.remote(batch, threads, queue.put) for batch in work]
         while pending:
-            done, pending = ray.wait(pending, num_returns=1)
-            yield ray.get(done[0])
+            done, pending = ray.wait(pending, num_returns=1, timeout=0.5)
+            while not queue.empty():
+                progress(queue.get())
+            for ref in done:
+                yield ray.get(ref)
     finally:
         if started_here:
             ray.shutdown()
@@ -229,7 +314,7 @@ def sweep(spec: SweepConfig) -> Path:
     root = Path(spec.out)
     root.mkdir(parents=True, exist_ok=True)
     records.write_json(
-        root / SWEEP_FILE,
+        root / folders.SWEEP_FILE,
         {
             "spec": dataclasses.asdict(spec),
             "conditions": conditions(spec),
@@ -240,55 +325,32 @@ def sweep(spec: SweepConfig) -> Path:
             ],
         },
     )  # fmt: skip
-    results = {}
-    todo = []
-    for trial in trials:
-        done = finished_result(trial)
-        if done is None:
-            todo.append(trial)
-        else:
-            results[(trial.condition, trial.seed)] = done
-    workers = spec.workers or os.cpu_count() or 1
-    bar = tqdm(total=len(trials), initial=len(results), unit="trial", disable=not spec.progress)
-    if spec.backend == "serial":
-        stream = _serial(todo)
+    todo = [trial for trial in trials if finished_result(trial) is None]
+    workers = spec.workers or cores()
+    work = batches(todo, spec.batch_size, workers)
+    bar = tqdm(total=sum(map(_steps, work)), unit="robot-step", unit_scale=True,
+               disable=not spec.progress, mininterval=0.5)  # fmt: skip
+    if spec.backend == "serial" or not work:
+        stream = _serial(work, spec.threads, bar.update)
     elif spec.backend == "process":
-        stream = _processes(todo, workers) if todo else iter(())
+        stream = _processes(work, spec.threads, min(workers, len(work)), bar.update)
     else:
-        stream = _ray(todo, workers, spec.ray_address) if todo else iter(())
+        stream = _ray(work, spec.threads, workers, spec.ray_address, bar.update)
     failures = 0
-    for result in stream:
-        results[(result["condition"], result["seed"])] = result
-        failures += "error" in result
+    started = time.perf_counter()
+    for batch in stream:
+        failures += sum("error" in result for result in batch)
         bar.set_postfix_str(f"failed={failures}", refresh=False)
-        bar.update(1)
+    bar.update(bar.total - bar.n)
     bar.close()
+    elapsed = time.perf_counter() - started
     if spec.report:
         from emorl.experiments.report import report
 
         report(root)
+    if spec.progress and work:
+        print(f"{len(todo)} trials in {len(work)} batches, {elapsed:.0f} s")
     return root
-
-
-def load_results(root: Path) -> list[dict[str, Any]]:
-    """Every trial of a sweep folder with its summary or its error (for the report)."""
-    data = records.read_json(root / SWEEP_FILE)
-    out = []
-    for entry in data["trials"]:
-        folder = root / entry["folder"]
-        item = dict(entry)
-        try:
-            status = records.read_status(folder)
-        except records.RunFolderError:
-            item["error"] = "not run yet"
-            out.append(item)
-            continue
-        if status.get("state") == records.STATE_FINISHED:
-            item["summary"] = records.read_json(folder / records.SUMMARY_FILE)
-        else:
-            item["error"] = status.get("error") or f"trial {status.get('state')}"
-        out.append(item)
-    return out
 
 
 def results(spec: SweepConfig) -> list[dict[str, Any]]:

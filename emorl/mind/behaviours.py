@@ -6,18 +6,26 @@ nothing is near, seeking stays still when no light is seen, and wall
 following can crash. The learner's job is to coordinate them.
 
 Sensor geometry (the heading of each sensor in the robot frame) comes from the
-MJCF, so moving a sensor in `khepera.xml` moves it here too.
+MJCF, so moving a sensor in `khepera.xml` moves it here too. `Behaviours` runs B robots at
+once, each with its own config and its own behaviour in force.
 """
 
 from __future__ import annotations
 
 import dataclasses
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
+from typing import Any, Literal
 
 import numpy as np
 
+from emorl.arrays import namespace, per_robot
+from emorl.world.sensing import light_level
+
 BEHAVIOURS = ("avoid", "seek", "wall")
-"""Avoid obstacles, seek light, follow walls: the order of the learner's outputs."""
+"""Avoid obstacles, seek light, follow walls: the order of the learner's outputs. A behaviour
+is named by its string everywhere and numbered by its place here."""
+BehaviourName = Literal[BEHAVIOURS]
+AVOID, SEEK, WALL = (BEHAVIOURS.index(name) for name in BEHAVIOURS)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -61,93 +69,91 @@ class BehaviourConfig:
 
 
 class Behaviours:
-    """The behaviours as functions of one observation, returning (left, right) commands."""
+    """The behaviours of B robots as functions of their observations: (B, 2) wheel commands."""
 
     def __init__(
         self,
-        cfg: BehaviourConfig,
+        configs: Sequence[BehaviourConfig],
         sensor_angles: np.ndarray,
         full_speed: float,
         ir_max: float,
         light_dark: float,
         light_bright: float,
     ):
-        self.cfg = cfg
-        self.angles = np.asarray(sensor_angles, dtype=np.float64)
-        self.cos, self.sin = np.cos(self.angles), np.sin(self.angles)
-        self.full = full_speed
-        self.ir_max = ir_max
+        for field in dataclasses.fields(BehaviourConfig):
+            setattr(self, field.name, per_robot(configs, field.name))
+        angles = np.asarray(sensor_angles, dtype=np.float64)
+        self.cos, self.sin = np.cos(angles), np.sin(angles)
+        self.left = np.flatnonzero(self.sin > 1e-6)
+        self.right = np.flatnonzero(self.sin < -1e-6)
+        self.front = np.flatnonzero(self.cos > np.abs(self.sin))
+        self.full, self.ir_max = full_speed, ir_max
         self.dark, self.bright = light_dark, light_bright
-        left = self.sin > 1e-6
-        right = self.sin < -1e-6
-        front = self.cos > np.abs(self.sin)
-        self.left, self.right, self.front = left, right, front
-        self.n = len(BEHAVIOURS)
 
-    def light_level(self, light: np.ndarray) -> np.ndarray:
-        """Light counts as levels, 0 dark .. 1 brightest.
+    def light_seen(self, light: Any) -> Any:
+        """(B,) a lit lamp is in view of some sensor."""
+        xp = namespace(light)
+        return xp.max(light_level(light, self.dark, self.bright), axis=-1) >= self.light_level
 
-        min(max()) is np.clip's result for these finite counts, at half its cost.
-        """
-        level = (self.dark - light) / (self.dark - self.bright)
-        return np.minimum(np.maximum(level, 0.0), 1.0)
+    def obstacle_seen(self, ir: Any) -> Any:
+        """(B,) something is within IR range."""
+        xp = namespace(ir)
+        return xp.max(ir, axis=-1) >= self.obstacle_counts
 
-    def light_seen(self, light: np.ndarray) -> bool:
-        """A lit lamp is in view of some sensor."""
-        return max(self.light_level(light).tolist()) >= self.cfg.light_level
+    def act(self, behaviour: Any, obs: Mapping[str, Any]) -> Any:
+        """(B, 2) wheel commands of each robot's behaviour (B,) for its observation."""
+        xp = namespace(obs["ir"])
+        commands = xp.zeros((behaviour.shape[0], 2))
+        for index, name in enumerate(BEHAVIOURS):
+            robots = behaviour == index
+            if xp.any(robots):  # only the behaviours some robot runs
+                commands = xp.where(robots[:, None], getattr(self, name)(obs), commands)
+        return commands
 
-    def obstacle_seen(self, ir: np.ndarray) -> bool:
-        """Something is within IR range."""
-        return max(ir.tolist()) >= self.cfg.obstacle_counts  # max of 8 floats: cheaper in Python
+    def _drive(self, forward: Any, turn: Any) -> Any:
+        """(B, 2) left, right from forward and turn, both as fractions of full speed."""
+        xp = namespace(forward)
+        scale = xp.maximum(xp.abs(forward) + xp.abs(turn), 1.0)
+        return xp.stack([forward - turn, forward + turn], axis=-1) * (self.full / scale)[:, None]
 
-    def act(self, behaviour: int, obs: Mapping[str, np.ndarray]) -> np.ndarray:
-        """Wheel commands of one behaviour for the current observation."""
-        if behaviour == 0:
-            return self.avoid(obs["ir"])
-        if behaviour == 1:
-            return self.seek(obs["light"], obs["ir"])
-        return self.wall(obs["ir"])
+    def _bearing(self, weight: Any) -> Any:
+        """(B,) direction (rad, robot frame) of the sensors' readings, weighted."""
+        xp = namespace(weight)
+        return xp.atan2(xp.sum(weight * self.sin, axis=-1), xp.sum(weight * self.cos, axis=-1))
 
-    def _drive(self, forward: float, turn: float) -> np.ndarray:
-        """(left, right) from forward and turn, both as fractions of full speed."""
-        scale = max(1.0, abs(forward) + abs(turn))
-        return np.array([forward - turn, forward + turn]) * (self.full / scale)
-
-    def avoid(self, ir: np.ndarray) -> np.ndarray:
+    def avoid(self, obs: Mapping[str, Any]) -> Any:
         """Turn away from the nearest obstacle and move away; still if none is sensed.
 
-        With the obstacle in front the robot turns on the spot toward the freer side;
-        once it is behind, the robot drives away from it, still steering away.
+        With the obstacle in front the robot turns on the spot toward the freer side; once
+        it is behind, the robot drives away from it, still steering away.
         """
-        cfg = self.cfg
-        if not self.obstacle_seen(ir):
-            return np.zeros(2)
-        weight = ir / self.ir_max
-        bearing = np.arctan2(weight @ self.sin, weight @ self.cos)  # where the obstacles are
-        if abs(bearing) < np.pi / 2:
-            return self._drive(0.0, -np.copysign(cfg.avoid_turn, bearing))
-        away = np.arctan2(-np.sin(bearing), -np.cos(bearing))
-        return self._drive(cfg.avoid_speed, cfg.avoid_turn * away)
+        xp, ir = namespace(obs["ir"]), obs["ir"]
+        bearing = self._bearing(ir / self.ir_max)  # where the obstacles are
+        turn_away = self._drive(xp.zeros_like(bearing), -xp.copysign(self.avoid_turn, bearing))
+        away = xp.atan2(-xp.sin(bearing), -xp.cos(bearing))
+        move_away = self._drive(self.avoid_speed, self.avoid_turn * away)
+        ahead = xp.abs(bearing) < np.pi / 2
+        command = xp.where(ahead[:, None], turn_away, move_away)
+        return xp.where(self.obstacle_seen(ir)[:, None], command, 0.0)
 
-    def seek(self, light: np.ndarray, ir: np.ndarray) -> np.ndarray:
+    def seek(self, obs: Mapping[str, Any]) -> Any:
         """Steer toward the brightest light, slowing near it; still if no light is seen."""
-        cfg = self.cfg
-        level = self.light_level(light)
-        if max(level.tolist()) < cfg.light_level:
-            return np.zeros(2)
-        bearing = np.arctan2(level @ self.sin, level @ self.cos)
-        closing = max(cfg.seek_slowest, 1.0 - max(ir.tolist()) / self.ir_max)
-        forward = cfg.seek_speed * closing * max(0.0, np.cos(bearing))
-        return self._drive(forward, cfg.seek_turn * bearing)
+        xp, light, ir = namespace(obs["ir"]), obs["light"], obs["ir"]
+        bearing = self._bearing(light_level(light, self.dark, self.bright))
+        closing = xp.maximum(1.0 - xp.max(ir, axis=-1) / self.ir_max, self.seek_slowest)
+        forward = self.seek_speed * closing * xp.clip(xp.cos(bearing), 0.0, None)
+        command = self._drive(forward, self.seek_turn * bearing)
+        return xp.where(self.light_seen(light)[:, None], command, 0.0)
 
-    def wall(self, ir: np.ndarray) -> np.ndarray:
+    def wall(self, obs: Mapping[str, Any]) -> Any:
         """Full speed ahead until a wall is found, then keep it at a set distance."""
-        cfg = self.cfg
-        if not self.obstacle_seen(ir):
-            return np.array([self.full, self.full])
-        left, right = ir[self.left].max(), ir[self.right].max()
-        side = 1.0 if left >= right else -1.0  # follow the wall on the nearer side
-        if ir[self.front].max() > cfg.wall_front_counts:
-            return self._drive(0.0, -side * cfg.wall_speed)  # corner: turn away on the spot
-        error = (left if side > 0 else right) - cfg.wall_counts
-        return self._drive(cfg.wall_speed, -side * cfg.wall_gain * error)
+        xp, ir = namespace(obs["ir"]), obs["ir"]
+        left = xp.max(xp.take(ir, self.left, axis=1), axis=1)
+        right = xp.max(xp.take(ir, self.right, axis=1), axis=1)
+        front = xp.max(xp.take(ir, self.front, axis=1), axis=1)
+        side = xp.where(left >= right, 1.0, -1.0)  # follow the wall on the nearer side
+        corner = self._drive(xp.zeros_like(side), -side * self.wall_speed)  # turn on the spot
+        error = xp.where(side > 0.0, left, right) - self.wall_counts
+        follow = self._drive(self.wall_speed, -side * self.wall_gain * error)
+        command = xp.where((front > self.wall_front_counts)[:, None], corner, follow)
+        return xp.where(self.obstacle_seen(ir)[:, None], command, self.full)

@@ -1,23 +1,33 @@
 """The adaptive controller: body readings -> sensations -> emotions -> behaviour -> wheels.
 
-One `Mind.act(obs)` per control step, seeing only what the robot senses. The
-experimental factors of the paper (SPEC 5.5) are fields of `ControllerConfig`:
-where the reward comes from, what the learner perceives, what triggers a new
-decision, and whether it chooses among behaviours or among primitive actions.
-Baselines (random, a fixed behaviour, a hand-written arbiter) share the loop.
+One `Mind.act(obs)` per control step, for B robots at once, each seeing only what it senses.
+The experimental factors of the paper (SPEC 5.5) are fields of `ControllerConfig`: where the
+reward comes from, what the learner perceives, what triggers a new decision, and whether it
+chooses among behaviours or among primitive actions. Baselines (random, a fixed behaviour, a
+hand-written arbiter) share the loop. Every robot follows its own config, so one batch can
+hold several conditions; each factor becomes a per-robot mask or number here.
 """
 
 from __future__ import annotations
 
 import dataclasses
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from typing import Literal
 
 import numpy as np
 
-from emorl.mind.behaviours import BEHAVIOURS, BehaviourConfig, Behaviours
+from emorl.arrays import Random, per_robot, seed_streams, shared
+from emorl.mind.behaviours import (
+    AVOID,
+    BEHAVIOURS,
+    SEEK,
+    WALL,
+    BehaviourConfig,
+    BehaviourName,
+    Behaviours,
+)
 from emorl.mind.emotions import NEUTRAL, EmotionConfig, EmotionModel
-from emorl.mind.learner import LearnerConfig, QLearner
+from emorl.mind.learner import LearnerConfig, QLearner, learner_random
 from emorl.mind.sensations import SENSATIONS, BodyRanges, SensationConfig, Sensations
 
 HUNGER, PAIN, RESTLESSNESS, EATING, SMELL = (
@@ -29,6 +39,8 @@ Perception = Literal["feelings", "sensations"]
 Trigger = Literal["emotion", "interval", "step"]
 Control = Literal["behaviours", "actions"]
 Selection = Literal["learned", "random", "fixed", "arbiter"]
+TRIGGERS: tuple[str, ...] = Trigger.__args__
+SELECTIONS: tuple[str, ...] = Selection.__args__
 
 
 @dataclasses.dataclass(frozen=True)
@@ -49,7 +61,7 @@ class ControllerConfig:
     selection: Selection = "learned"
     """'learned' (Q-learning + Boltzmann), or a baseline: 'random' (uniform at each
     trigger), 'fixed' (`fixed_behaviour` always) or 'arbiter' (hand-written rules)."""
-    fixed_behaviour: Literal["avoid", "seek", "wall"] = "wall"
+    fixed_behaviour: BehaviourName = "wall"
     """The behaviour the 'fixed' baseline runs."""
     intensity_change: float = 0.15
     """Emotion trigger: re-evaluate when the dominant emotion's intensity has moved this
@@ -85,7 +97,7 @@ class ControllerConfig:
             "trigger": Trigger,
             "control": Control,
             "selection": Selection,
-            "fixed_behaviour": Literal["avoid", "seek", "wall"],
+            "fixed_behaviour": BehaviourName,
         }
         for name, kind in choices.items():
             allowed = kind.__args__
@@ -114,167 +126,206 @@ class MindConfig:
 
 @dataclasses.dataclass
 class MindStep:
-    """What the mind did on one control step (the rollout records it)."""
+    """What the minds of B robots did on one control step (the rollout records it)."""
 
     sensations: np.ndarray
+    """(B, 8)"""
     feelings: np.ndarray
+    """(B, 8)"""
     hormones: np.ndarray
+    """(B, 8)"""
     intensities: np.ndarray
-    dominant: int
-    reward: float
-    """This step's reward signal (emotion or sensation)."""
-    choice: int
-    """Behaviour (or primitive action) in force."""
-    decision: bool
-    """A new choice was made this step (the previous one was evaluated)."""
+    """(B, 4)"""
+    dominant: np.ndarray
+    """(B,) index into EMOTIONS, or NEUTRAL."""
+    reward: np.ndarray
+    """(B,) this step's reward signal (emotion or sensation)."""
+    choice: np.ndarray
+    """(B,) behaviour (or primitive action) in force."""
+    decision: np.ndarray
+    """(B,) a new choice was made this step (the previous one was evaluated)."""
     q: np.ndarray
-    """Q values at the latest decision (NaN for baselines)."""
-    td_error: float
-    """TD error of the latest learning update (NaN when none this step)."""
+    """(B, A) Q values at the latest decision (NaN for baselines)."""
+    td_error: np.ndarray
+    """(B,) TD error of the latest learning update (NaN when none this step)."""
+
+
+def choice_names(config: MindConfig) -> tuple[str, ...]:
+    """What the robot chooses among: the behaviours, or the primitive actions."""
+    if config.controller.control == "behaviours":
+        return BEHAVIOURS
+    return tuple(f"action{i}" for i in range(len(config.controller.actions)))
 
 
 class Mind:
-    """The controller of the paper, plugged into the task's observations."""
+    """The controller of the paper for B robots, plugged into the task's observations.
+
+    Robot b follows `configs[b]` and draws from the streams of `seeds[b]`. The body facts
+    (`ranges`, one per robot, and the sensors' headings) come from the task.
+    """
 
     def __init__(
         self,
-        cfg: MindConfig,
-        ranges: BodyRanges,
+        configs: Sequence[MindConfig],
+        ranges: Sequence[BodyRanges],
         sensor_angles: np.ndarray,
         dt: float,
-        seed: int,
+        seeds: Sequence[int],
     ):
-        self.cfg = cfg
-        c = cfg.controller
-        self.dt = dt
-        self.sensations = Sensations(cfg.sensations, ranges, dt)
-        self.emotions = EmotionModel(cfg.emotions, dt)
+        n = len(configs)
+        self.configs, self.dt = list(configs), dt
+        c = [cfg.controller for cfg in configs]
+        self.choices = [choice_names(cfg) for cfg in configs]
+        """Per robot, the names of what it chooses among."""
+        if len({len(names) for names in self.choices}) > 1:
+            raise ValueError(
+                "a batch mixes learners with different numbers of choices (behaviours and a"
+                " controller.actions of another length); batch only trials that share it"
+            )
+        self.n_choices = len(self.choices[0])
+        self.sensations = Sensations([cfg.sensations for cfg in configs], ranges, dt)
+        self.emotions = EmotionModel([cfg.emotions for cfg in configs], dt)
+        full_speed = shared(ranges, "full_speed")
         self.behaviours = Behaviours(
-            cfg.behaviours,
-            sensor_angles,
-            ranges.full_speed,
-            ranges.ir_max,
-            ranges.light_dark,
-            ranges.light_bright,
-        )
-        self.actions = np.array(c.actions, dtype=np.float64) * ranges.full_speed
-        self.choices = BEHAVIOURS if c.control == "behaviours" else tuple(
-            f"action{i}" for i in range(len(c.actions))
+            [cfg.behaviours for cfg in configs], sensor_angles, full_speed,
+            shared(ranges, "ir_max"), shared(ranges, "light_dark"), shared(ranges, "light_bright"),
         )  # fmt: skip
-        self.trigger = "step" if c.control == "actions" else c.trigger
-        self.rng = np.random.default_rng(seed)
-        self.learner = None
-        if c.selection == "learned":
-            self.learner = QLearner(len(SENSATIONS), len(self.choices), cfg.learner, seed)
-        self.min_steps = max(1, round(c.min_duration / dt))
-        self.max_steps = max(1, round(c.max_duration / dt))
-        self.interval_steps = max(1, round(c.interval / dt))
+        self.learner = QLearner(
+            [cfg.learner for cfg in configs], len(SENSATIONS), self.n_choices,
+            learner_random(seeds),
+        )  # fmt: skip
+        self.random = Random([seed_streams(s)["mind"] for s in seeds])
+
+        # The experimental factors, one entry per robot.
+        self.emotion_reward = np.array([x.reward == "emotion" for x in c])
+        self.feelings = np.array([x.perception == "feelings" for x in c])
+        self.action_level = np.array([x.control == "actions" for x in c])
+        trigger = np.array([TRIGGERS.index(x.trigger) for x in c])
+        self.trigger = np.where(self.action_level, TRIGGERS.index("step"), trigger)
+        self.selection = np.array([SELECTIONS.index(x.selection) for x in c])
+        self.fixed = np.array([BEHAVIOURS.index(x.fixed_behaviour) for x in c])
+        self.actions = np.array(
+            [
+                np.array(x.actions, dtype=np.float64) * full_speed
+                if len(x.actions) == self.n_choices
+                else np.zeros((self.n_choices, 2))  # a behaviour-level robot never uses them
+                for x in c
+            ]
+        )
+        """(B, A, 2) the primitive actions' wheel commands."""
+        steps = lambda name: np.maximum(1, np.round(per_robot(c, name) / dt)).astype(np.int64)  # noqa: E731
+        self.min_steps, self.max_steps = steps("min_duration"), steps("max_duration")
+        self.interval_steps = steps("interval")
+        for name in ("intensity_change", "reward_eating", "reward_pain", "reward_restlessness",
+                     "reward_hunger", "hunger_free", "arbiter_hunger", "arbiter_near"):  # fmt: skip
+            setattr(self, name, per_robot(c, name))
+        self.n = n
         self.reset()
 
     def reset(self) -> None:
+        n = self.n
         self.sensations.reset()
         self.emotions.reset()
-        self.choice = -1
-        self.start_state = np.zeros(len(SENSATIONS))
-        self.start_dominant = NEUTRAL
-        self.start_intensity = 0.0
-        self.steps_in_choice = 0
-        self.reward_sum = 0.0
-        self.q = np.full(len(self.choices), np.nan)
+        self.choice = np.full(n, -1)
+        self.start_state = np.zeros((n, len(SENSATIONS)))
+        self.start_dominant = np.full(n, NEUTRAL)
+        self.start_intensity = np.zeros(n)
+        self.steps_in_choice = np.zeros(n, dtype=np.int64)
+        self.reward_sum = np.zeros(n)
+        self.q = np.full((n, self.n_choices), np.nan)
 
-    def sensation_reward(self, s: np.ndarray) -> float:
-        """A monolithic reward from the raw sensations, clipped to [-1, 1]."""
-        c = self.cfg.controller
+    def sensation_reward(self, s: np.ndarray) -> np.ndarray:
+        """(B,) a monolithic reward from the raw sensations, clipped to [-1, 1]."""
         value = (
-            c.reward_eating * s[EATING]
-            - c.reward_pain * s[PAIN]
-            - c.reward_restlessness * s[RESTLESSNESS]
-            - c.reward_hunger * max(0.0, s[HUNGER] - c.hunger_free)
+            self.reward_eating * s[:, EATING]
+            - self.reward_pain * s[:, PAIN]
+            - self.reward_restlessness * s[:, RESTLESSNESS]
+            - self.reward_hunger * np.maximum(s[:, HUNGER] - self.hunger_free, 0.0)
         )
-        return float(np.clip(value, -1.0, 1.0))
+        return np.clip(value, -1.0, 1.0)
 
-    def _triggered(self, dominant: int, intensity: float) -> bool:
-        if self.choice < 0:
-            return True
+    def triggered(self, dominant: np.ndarray, intensity: np.ndarray) -> np.ndarray:
+        """(B,) whether each robot re-evaluates its behaviour now, by its trigger."""
         n = self.steps_in_choice
-        if self.trigger == "step":
-            return True
-        if self.trigger == "interval":
-            return n >= self.interval_steps
-        if n < self.min_steps:
-            return False
-        if n >= self.max_steps or dominant != self.start_dominant:
-            return True
-        return abs(intensity - self.start_intensity) > self.cfg.controller.intensity_change
+        emotion = (n >= self.min_steps) & (
+            (n >= self.max_steps)
+            | (dominant != self.start_dominant)
+            | (np.abs(intensity - self.start_intensity) > self.intensity_change)
+        )
+        by_trigger = np.stack([emotion, n >= self.interval_steps, np.ones(self.n, bool)], axis=1)
+        return (self.choice < 0) | np.take_along_axis(by_trigger, self.trigger[:, None], 1)[:, 0]
 
-    def _arbiter(self, s: np.ndarray, obs: Mapping[str, np.ndarray]) -> int:
-        """Hand-written coordination: the reference a learner should approach.
+    def arbiter(self, s: np.ndarray, obs: Mapping[str, np.ndarray]) -> np.ndarray:
+        """(B,) hand-written coordination: the reference a learner should approach.
 
-        Seek a lit lamp when hungry; once a bump has released food (odour), avoid,
-        which turns the robot away from the lamp, then drive on (wall following sees
-        no wall and goes straight) so the lamp ends up behind, where the robot eats;
-        avoid other near obstacles; otherwise follow walls to find the next lamp.
+        Seek a lit lamp when hungry; once a bump has released food (odour), avoid, which
+        turns the robot away from the lamp, then drive on (wall following sees no wall and
+        goes straight) so the lamp ends up behind, where the robot eats; avoid other near
+        obstacles; otherwise follow walls to find the next lamp.
         """
-        c = self.cfg.controller
-        if s[SMELL] > 0.0:
-            near = self.behaviours.obstacle_seen(obs["ir"])
-            return BEHAVIOURS.index("avoid" if near else "wall")
-        if s[HUNGER] > c.arbiter_hunger and self.behaviours.light_seen(obs["light"]):
-            return BEHAVIOURS.index("seek")
-        if obs["ir"].max() / self.behaviours.ir_max > c.arbiter_near:
-            return BEHAVIOURS.index("avoid")
-        return BEHAVIOURS.index("wall")
+        near = self.behaviours.obstacle_seen(obs["ir"])
+        hungry = (s[:, HUNGER] > self.arbiter_hunger) & self.behaviours.light_seen(obs["light"])
+        close = np.max(obs["ir"], axis=-1) / self.behaviours.ir_max > self.arbiter_near
+        released = np.where(near, AVOID, WALL)
+        searching = np.where(hungry, SEEK, np.where(close, AVOID, WALL))
+        return np.where(s[:, SMELL] > 0.0, released, searching)
 
     def act(self, obs: Mapping[str, np.ndarray]) -> tuple[np.ndarray, MindStep]:
-        """One control step: feel, maybe decide (and learn), then act."""
-        c = self.cfg.controller
+        """One control step of every robot: feel, maybe decide (and learn), then act."""
         sensations = self.sensations.update(obs)
         state = self.emotions.step(sensations)
-        reward = state.reward if c.reward == "emotion" else self.sensation_reward(sensations)
-        perceived = state.feelings if c.perception == "feelings" else sensations
+        reward = np.where(self.emotion_reward, state.reward, self.sensation_reward(sensations))
+        perceived = np.where(self.feelings[:, None], state.feelings, sensations)
         dominant = state.dominant
-        intensity = float(state.intensities[dominant]) if dominant != NEUTRAL else 0.0
+        intensity = np.where(
+            dominant != NEUTRAL,
+            np.take_along_axis(state.intensities, np.maximum(dominant, 0)[:, None], 1)[:, 0],
+            0.0,
+        )
 
-        decision, td_error = False, float("nan")
-        if c.selection == "arbiter":
-            choice = self._arbiter(sensations, obs)
-            decision = choice != self.choice
-        elif self._triggered(dominant, intensity):
-            decision = True
-            if self.learner is not None:
-                if self.choice >= 0:
-                    mean_reward = self.reward_sum / max(1, self.steps_in_choice)
-                    td_error = self.learner.learn(
-                        self.start_state,
-                        self.choice,
-                        mean_reward,
-                        perceived,
-                        self.rng,
-                        self.steps_in_choice * self.dt,
-                    )
-                self.q = self.learner.values(perceived)
-                choice = self.learner.select(self.q, self.rng)
-            elif c.selection == "random":
-                choice = int(self.rng.integers(len(self.choices)))
-            else:
-                choice = BEHAVIOURS.index(c.fixed_behaviour)
-        else:
-            choice = self.choice
+        selection = self.selection
+        is_arbiter = selection == SELECTIONS.index("arbiter")
+        decide = self.triggered(dominant, intensity) & ~is_arbiter
+        choice = self.choice.copy()
+        td_error = np.full(self.n, np.nan)
 
-        if decision:
-            if choice != self.choice:
-                self.sensations.reset_restlessness()
-            self.choice = choice
-            self.start_state = perceived.copy()
-            self.start_dominant, self.start_intensity = dominant, intensity
-            self.steps_in_choice, self.reward_sum = 0, 0.0
-        self.steps_in_choice += 1
-        self.reward_sum += reward
+        fixed = decide & (selection == SELECTIONS.index("fixed"))
+        choice[fixed] = self.fixed[fixed]
+        learners = np.flatnonzero(decide & (selection == SELECTIONS.index("learned")))
+        if learners.size:
+            experienced = learners[self.choice[learners] >= 0]
+            if experienced.size:  # learn from the behaviour that just ended
+                steps = np.maximum(self.steps_in_choice[experienced], 1)
+                td_error[experienced] = self.learner.learn(
+                    experienced,
+                    self.start_state[experienced],
+                    self.choice[experienced],
+                    self.reward_sum[experienced] / steps,
+                    perceived[experienced],
+                    self.steps_in_choice[experienced] * self.dt,
+                )
+            self.q[learners] = self.learner.values(learners, perceived[learners])
+            u = self.random.uniform(1, learners)[:, 0]
+            choice[learners] = self.learner.select(learners, self.q[learners], u)
+        randoms = np.flatnonzero(decide & (selection == SELECTIONS.index("random")))
+        if randoms.size:
+            choice[randoms] = self.random.integers(self.n_choices, 1, randoms)[:, 0]
+        choice = np.where(is_arbiter, self.arbiter(sensations, obs), choice)
+        decision = decide | (is_arbiter & (choice != self.choice))
 
-        if c.control == "behaviours":
-            command = self.behaviours.act(choice, obs)
-        else:
-            command = self.actions[choice]
+        self.sensations.reset_restlessness(decision & (choice != self.choice))
+        self.choice = choice
+        self.start_state = np.where(decision[:, None], perceived, self.start_state)
+        self.start_dominant = np.where(decision, dominant, self.start_dominant)
+        self.start_intensity = np.where(decision, intensity, self.start_intensity)
+        self.steps_in_choice = np.where(decision, 0, self.steps_in_choice) + 1
+        self.reward_sum = np.where(decision, 0.0, self.reward_sum) + reward
+
+        behaviour = np.where(self.action_level, -1, choice)
+        command = self.behaviours.act(behaviour, obs)
+        if self.action_level.any():
+            chosen = np.take_along_axis(self.actions, np.maximum(choice, 0)[:, None, None], 1)
+            command = np.where(self.action_level[:, None], chosen[:, 0], command)
         step = MindStep(
             sensations=sensations,
             feelings=state.feelings,
@@ -284,7 +335,7 @@ class Mind:
             reward=reward,
             choice=choice,
             decision=decision,
-            q=self.q,
+            q=self.q.copy(),
             td_error=td_error,
         )
         return command, step

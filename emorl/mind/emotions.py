@@ -3,7 +3,8 @@
 Each emotion's intensity is a clipped linear function of the eight feelings; each feeling is
 its body sensation plus a hormone; and every active emotion releases hormones that push the
 feelings toward the state that causes it. Hormones rise fast and fall slowly, so an emotion
-outlives its cause and the emotional state has inertia (SPEC 5.2). One step, in this order:
+outlives its cause and the emotional state has inertia (SPEC 5.2). `EmotionModel` steps B
+robots at once, each with its own table. One step, in this order:
 
 1. feelings    f = clip(s + h, 0, 1), with the hormones h left by the previous step;
 2. intensities I = clip(b + D f, 0, 1);
@@ -19,13 +20,15 @@ from __future__ import annotations
 
 import json
 import math
-from collections.abc import Iterable
+from collections.abc import Iterable, Sequence
 from dataclasses import asdict, dataclass, fields
 from numbers import Real
 from os import PathLike
+from typing import Any
 
 import numpy as np
 
+from emorl.arrays import namespace, per_robot
 from emorl.mind.sensations import SENSATIONS
 
 EMOTIONS: tuple[str, ...] = ("happiness", "sadness", "fear", "anger")
@@ -36,6 +39,9 @@ POSITIVE: tuple[bool, ...] = (True, False, False, False)
 
 NEUTRAL = -1
 """The dominant-emotion index when no intensity exceeds the selection threshold."""
+
+MOODS: tuple[str, ...] = (*EMOTIONS, "neutral")
+"""What the dominant emotion can be: an emotion, or neutral (index NEUTRAL = -1, the last)."""
 
 # Rows in EMOTIONS order; columns: hunger, pain, restlessness, temperature, eating, smell,
 # warmth, proximity. SPEC 5.2's table, except sadness-hunger (0.8 -> 1.2), sadness-restlessness
@@ -223,95 +229,75 @@ def _parse(data: object) -> dict[str, object]:
 
 @dataclass
 class EmotionState:
-    """The emotion model's output for one step (arrays are the caller's own copies)."""
+    """The emotion model's output for one step of B robots (arrays are the caller's own)."""
 
     feelings: np.ndarray
-    """(8,) clip(sensation + hormone, 0, 1), in SENSATIONS order: what the robot perceives."""
+    """(B, 8) clip(sensation + hormone, 0, 1), in SENSATIONS order: what the robot perceives."""
 
     hormones: np.ndarray
-    """(8,) the hormones that made these feelings, in SENSATIONS order."""
+    """(B, 8) the hormones that made these feelings, in SENSATIONS order."""
 
     intensities: np.ndarray
-    """(4,) emotion intensities in [0, 1], in EMOTIONS order."""
+    """(B, 4) emotion intensities in [0, 1], in EMOTIONS order."""
 
-    dominant: int
-    """Index into EMOTIONS of the dominant emotion, or NEUTRAL."""
+    dominant: np.ndarray
+    """(B,) index into EMOTIONS of the dominant emotion, or NEUTRAL."""
 
-    reward: float
-    """Signed intensity of the dominant emotion: + if positive, - if negative, 0 if neutral."""
+    reward: np.ndarray
+    """(B,) signed intensity of the dominant emotion: + if positive, - if negative, 0 if
+    neutral."""
 
 
 class EmotionModel:
-    """Steps the feelings, intensities and hormones once per control step (see module doc)."""
+    """Steps the feelings, intensities and hormones of B robots once per control step (see the
+    module docstring); robot b follows `configs[b]`."""
 
-    def __init__(self, cfg: EmotionConfig, dt: float) -> None:
+    def __init__(self, configs: Sequence[EmotionConfig], dt: float) -> None:
         if not (math.isfinite(dt) and dt > 0.0):
             raise ValueError(f"dt must be a finite number of seconds > 0, got {dt!r}")
-        self.cfg = cfg
         self.dt = dt
-        self._deps = np.array(cfg.dependencies)
-        self._release = cfg.hormone_gain * self._deps  # Hormone released per unit intensity.
-        self._biases = np.array(cfg.biases)
-        self._sign = tuple(1.0 if positive else -1.0 for positive in POSITIVE)
-        n_feelings, n_emotions = len(SENSATIONS), len(EMOTIONS)
-        # Constants as arrays: numpy ufuncs on tiny arrays are much slower with Python scalars.
-        self._threshold = np.full(n_emotions, cfg.activation_threshold)
-        self._alpha_fall = np.full(n_feelings, -math.expm1(-dt / cfg.hormone_fall_time))
-        self._alpha_extra = np.full(
-            n_feelings, -math.expm1(-dt / cfg.hormone_rise_time) - self._alpha_fall[0]
+        self.dependencies = np.array([c.dependencies for c in configs])  # (B, 4, 8): D
+        self.biases = np.array([c.biases for c in configs])  # (B, 4): b
+        gain = per_robot(configs, "hormone_gain")
+        # Hormone released per unit intensity, laid out (B, 8, 4) so that the target, a sum
+        # over emotions, is a sum over the last axis.
+        self.release = np.ascontiguousarray(
+            np.swapaxes(gain[:, None, None] * self.dependencies, 1, 2)
         )
-        self._zeros, self._ones = np.zeros(n_feelings), np.ones(n_feelings)
-        self._zeros4, self._ones4 = np.zeros(n_emotions), np.ones(n_emotions)
-        # State and scratch space, allocated once.
-        self._hormones = np.zeros(n_feelings)
-        self._feelings = np.zeros(n_feelings)
-        self._intensities = np.zeros(n_emotions)
-        self._active = np.zeros(n_emotions, dtype=bool)
-        self._production = np.zeros(n_emotions)
-        self._target = np.zeros(n_feelings)
-        self._magnitude = np.zeros(n_feelings)
-        self._rising = np.zeros(n_feelings, dtype=bool)
-        self._alpha = np.zeros(n_feelings)
-        self._change = np.zeros(n_feelings)
+        self.selection_threshold = per_robot(configs, "selection_threshold")
+        self.activation_threshold = per_robot(configs, "activation_threshold")
+        # Exact discretisation of dh/dt = (target - h) / tau: alpha = 1 - exp(-dt / tau).
+        self.alpha_rise = -np.expm1(-dt / per_robot(configs, "hormone_rise_time"))
+        self.alpha_fall = -np.expm1(-dt / per_robot(configs, "hormone_fall_time"))
+        self.sign = np.where(POSITIVE, 1.0, -1.0)
+        self.hormones = np.zeros((len(configs), len(SENSATIONS)))
+        """(B, 8) the hormones left by the last step."""
 
     def reset(self) -> None:
         """Clear all hormones: the next feelings equal the sensations."""
-        self._hormones.fill(0.0)
+        self.hormones = np.zeros_like(self.hormones)
 
-    def step(self, sensations: np.ndarray) -> EmotionState:
-        """Feel, evaluate and release hormones for one control step."""
-        cfg, h = self.cfg, self._hormones
-        feelings, intensities = self._feelings, self._intensities
-
+    def step(self, sensations: Any) -> EmotionState:
+        """Feel, evaluate and release hormones for one control step: sensations (B, 8)."""
+        xp = namespace(sensations)
+        h = self.hormones
         # 1. Feelings from this step's sensations and the hormones left by the last step.
-        np.add(sensations, h, out=feelings)
-        np.maximum(feelings, self._zeros, out=feelings)
-        np.minimum(feelings, self._ones, out=feelings)
-        # 2. Intensities.
-        self._deps.dot(feelings, out=intensities)
-        intensities += self._biases
-        np.maximum(intensities, self._zeros4, out=intensities)
-        np.minimum(intensities, self._ones4, out=intensities)
+        feelings = xp.clip(sensations + h, 0.0, 1.0)
+        # 2. Intensities I = clip(b + D f, 0, 1).
+        drive = xp.sum(self.dependencies * feelings[:, None, :], axis=-1)
+        intensities = xp.clip(self.biases + drive, 0.0, 1.0)
         # 3. Dominant emotion and reward (argmax breaks ties toward the earlier emotion).
-        strongest = int(intensities.argmax())
-        peak = intensities.item(strongest)
-        if peak > cfg.selection_threshold:
-            dominant, reward = strongest, self._sign[strongest] * peak
-        else:
-            dominant, reward = NEUTRAL, 0.0
-        state = EmotionState(feelings.copy(), h.copy(), intensities.copy(), dominant, reward)
-
-        # 4. Hormones for the next step: only active emotions release, in proportion to D.
-        np.greater(intensities, self._threshold, out=self._active)
-        np.multiply(intensities, self._active, out=self._production)
-        self._production.dot(self._release, out=self._target)
-        np.abs(self._target, out=self._magnitude)
-        np.abs(h, out=self._alpha)
-        np.greater(self._magnitude, self._alpha, out=self._rising)
-        # Exact discretisation of dh/dt = (target - h) / tau: alpha = 1 - exp(-dt / tau).
-        np.multiply(self._rising, self._alpha_extra, out=self._alpha)
-        self._alpha += self._alpha_fall
-        np.subtract(self._target, h, out=self._change)
-        self._change *= self._alpha
-        h += self._change
-        return state
+        strongest = xp.argmax(intensities, axis=-1)
+        peak = xp.max(intensities, axis=-1)
+        chosen = peak > self.selection_threshold
+        dominant = xp.where(chosen, strongest, NEUTRAL)
+        reward = xp.where(chosen, xp.take(self.sign, strongest) * peak, 0.0)
+        # 4. Hormones for the next step: only active emotions release, in proportion to D,
+        #    fast where more is demanded than is there, slowly where the excess clears.
+        active = intensities > self.activation_threshold[:, None]
+        production = xp.where(active, intensities, 0.0)
+        target = xp.sum(self.release * production[:, None, :], axis=-1)
+        rising = xp.abs(target) > xp.abs(h)
+        alpha = xp.where(rising, self.alpha_rise[:, None], self.alpha_fall[:, None])
+        self.hormones = h + alpha * (target - h)
+        return EmotionState(feelings, h, intensities, dominant, reward)

@@ -9,24 +9,34 @@ Controller"):
 - Behaviour selection: a stochastic choice from the Boltzmann-Gibbs distribution over the values.
 
 Learning never stops: there is no learning phase and no performing phase, so there is no
-exploration schedule either. The per-behaviour networks are stored stacked (W1 has shape
-(A, H, I)) so that evaluating all of them at a decision is one small batched forward pass, while
-each update still back-propagates through, and changes, only the chosen behaviour's network.
+exploration schedule either.
+
+`QLearner` holds B independent learners, one per robot of a batch: every robot's networks are
+stacked (W1 has shape (B, A, H, I)), and the robots that decide at a control step are
+evaluated and trained together, in one batched forward and backward pass. Each update
+changes only the chosen behaviour's network of each robot.
+
+The networks are written against the array API standard, with their gradient by hand (a
+tanh layer and a linear output: four lines), so the same code trains on numpy arrays on
+the CPU and on torch tensors on a GPU. On the CPU numpy is the faster of the two at these
+sizes (a layer of one robot's networks costs 3 us in numpy, 8 us in torch). The layers are
+elementwise products summed over the last axis, never matmul, bmm or einsum: those pick
+kernels by shape, so a robot's numbers would change with the batch it is in.
 """
 
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
-import torch
 
-DTYPE = torch.float64
-"""Float64 costs nothing at this size and makes float32 rounding no source of run-to-run drift."""
+from emorl.arrays import NUMPY, Random, per_robot, seed_streams, shared
 
 PARAM_NAMES = ("w1", "b1", "w2", "b2")
-"""Names of the stacked parameter tensors, in the order used by state_dict()."""
+"""Names of the stacked parameter arrays, in the order used by state_dict()."""
 
 
 @dataclass(frozen=True)
@@ -94,9 +104,9 @@ class LearnerConfig:
     same compute: about 10 replays per behaviour-level decision."""
 
     torch_threads: int = 1
-    """Threads torch may use (set once, process wide, when a learner is built). One thread
-    per run, because these networks are far too small to gain from more and parallel sweeps
-    then scale with cores; 0 leaves torch's default."""
+    """Threads torch may use when the learner runs on torch tensors (set once, process
+    wide). One thread per process, because these networks are far too small to gain from
+    more and parallel sweeps then scale with cores; 0 leaves torch's default."""
 
     def __post_init__(self) -> None:
         _check_int("hidden_units", self.hidden_units, minimum=1)
@@ -130,177 +140,244 @@ def _check_positive(name: str, value: float) -> None:
         raise ValueError(f"{name} must be a finite number > 0, got {value!r}")
 
 
-def boltzmann_probabilities(q: np.ndarray, temperature: float) -> np.ndarray:
-    """Boltzmann-Gibbs probabilities exp(q / T) / sum exp(q / T), shifted by max(q) so that
-    large values or small temperatures cannot overflow."""
-    z = (np.asarray(q, dtype=np.float64) - np.max(q)) / temperature
+def boltzmann_probabilities(q: np.ndarray, temperature) -> np.ndarray:
+    """Boltzmann-Gibbs probabilities exp(q / T) / sum exp(q / T) over the last axis, shifted by
+    max(q) so that large values or small temperatures cannot overflow."""
+    q = np.asarray(q, dtype=np.float64)
+    z = (q - np.max(q, axis=-1, keepdims=True)) / np.asarray(temperature)[..., None]
     p = np.exp(z)
-    return p / p.sum()
+    return p / np.sum(p, axis=-1, keepdims=True)
+
+
+def forward(xp: Any, w1: Any, b1: Any, w2: Any, b2: Any, x: Any) -> tuple[Any, Any]:
+    """The networks of k robots at their inputs x (k, I): (Q, hidden activations).
+
+    Networks stacked (k, A, H, I) give Q of every behaviour (k, A); one each (k, H, I) gives
+    (k,). Each is inputs -> tanh hidden layer -> one linear output.
+    """
+    x = xp.reshape(x, (x.shape[0], *([1] * (w1.ndim - 2)), x.shape[-1]))
+    hidden = xp.tanh(xp.sum(w1 * x, axis=-1) + b1)
+    return xp.sum(hidden * w2, axis=-1) + b2, hidden
 
 
 class QLearner:
-    """One small feed-forward Q network per behaviour, learned by Q-learning with back-prop."""
+    """One small feed-forward Q network per behaviour for each of B robots (module docstring).
 
-    def __init__(self, n_inputs: int, n_actions: int, cfg: LearnerConfig, seed: int) -> None:
+    Robot b learns with `configs[b]`; the fields that set array shapes (hidden units, replay
+    size, updates per decision) are shared by the batch. Random numbers come from `random`,
+    the robots' learner streams: the initial weights, then the replay draws. `xp` is the
+    array namespace the weights live in (numpy's, or torch's through array-api-compat).
+    """
+
+    def __init__(
+        self,
+        configs: Sequence[LearnerConfig],
+        n_inputs: int,
+        n_actions: int,
+        random: Random,
+        xp: Any = NUMPY,
+    ) -> None:
         _check_int("n_inputs", n_inputs, minimum=1)
         _check_int("n_actions", n_actions, minimum=1)
-        self.n_inputs = n_inputs
-        self.n_actions = n_actions
-        self.cfg = cfg
-        if cfg.torch_threads > 0:
-            torch.set_num_threads(cfg.torch_threads)
+        n = len(configs)
+        self.n_inputs, self.n_actions, self.random, self.xp = n_inputs, n_actions, random, xp
+        hidden = shared(configs, "hidden_units")
+        self.replay_size = shared(configs, "replay_size")
+        self.updates_per_decision = shared(configs, "updates_per_decision")
+        threads = shared(configs, "torch_threads")
+        if threads > 0 and xp is not NUMPY and "torch" in xp.__name__:
+            import torch
 
-        # All initial weights come from this generator, so a seed fixes the learner bit for bit.
-        gen = torch.Generator().manual_seed(seed)
-        hidden = cfg.hidden_units
+            torch.set_num_threads(threads)
+        for name in ("learning_rate", "discount", "discount_seconds", "temperature", "replay_rate"):
+            setattr(self, name, per_robot(configs, name))
 
-        def uniform(shape: tuple[int, ...], fan_in: int) -> torch.Tensor:
-            bound = cfg.init_scale / math.sqrt(fan_in)
-            u = torch.rand(shape, generator=gen, dtype=DTYPE)
-            return (2.0 * u - 1.0) * bound
+        # Initial weights uniform in +-init_scale / sqrt(fan_in), each robot from its stream.
+        shapes = {
+            "w1": ((n_actions, hidden, n_inputs), n_inputs),
+            "b1": ((n_actions, hidden), n_inputs),
+            "w2": ((n_actions, hidden), hidden),
+            "b2": ((n_actions,), hidden),
+        }
+        sizes = [math.prod(shape) for shape, _ in shapes.values()]
+        draws = np.split(random.uniform(sum(sizes)), np.cumsum(sizes)[:-1], axis=1)
+        scale = per_robot(configs, "init_scale")
+        for (name, (shape, fan_in)), u in zip(shapes.items(), draws, strict=True):
+            bound = (scale / math.sqrt(fan_in)).reshape(-1, *([1] * len(shape)))
+            value = (2.0 * u.reshape(n, *shape) - 1.0) * bound
+            if name == "b2":
+                value = value + per_robot(configs, "initial_value")[:, None]
+            setattr(self, name, xp.asarray(np.ascontiguousarray(value)))
 
-        # Network a is (w1[a], b1[a], w2[a], b2[a]): inputs -> tanh hidden -> one linear output.
-        self.w1 = uniform((n_actions, hidden, n_inputs), fan_in=n_inputs)
-        self.b1 = uniform((n_actions, hidden), fan_in=n_inputs)
-        self.w2 = uniform((n_actions, hidden), fan_in=hidden)
-        self.b2 = uniform((n_actions,), fan_in=hidden) + cfg.initial_value
-        # Network a's parameters as autograd leaves that share storage with the stacked tensors:
-        # back-propagation through them, and SGD steps on them, reach network a and no other,
-        # while values() runs on the stacked tensors without any autograd bookkeeping.
-        self._nets = [
-            [getattr(self, name)[a].detach().requires_grad_() for name in PARAM_NAMES]
-            for a in range(n_actions)
-        ]
-        # The replay buffer: a ring of the most recent experiences (x, action, reward, y).
-        size = cfg.replay_size
-        self._replay_x = np.zeros((size, n_inputs))
-        self._replay_y = np.zeros((size, n_inputs))
-        self._replay_a = np.zeros(size, dtype=np.int64)
-        self._replay_r = np.zeros(size)
-        self._replay_s = np.zeros(size)
-        self._replay_n = 0
-        self._replay_due = 0.0
+        # The replay buffers: per robot, a ring of its most recent experiences.
+        size = max(self.replay_size, 1)
+        self._replay_x = np.zeros((n, size, n_inputs))
+        self._replay_y = np.zeros((n, size, n_inputs))
+        self._replay_a = np.zeros((n, size), dtype=np.int64)
+        self._replay_r = np.zeros((n, size))
+        self._replay_s = np.zeros((n, size))
+        self._replay_n = np.zeros(n, dtype=np.int64)
+        self._replay_due = np.zeros(n)
 
-    def _as_input(self, x: np.ndarray) -> torch.Tensor:
-        """Convert one state vector to a torch tensor, refusing the wrong shape."""
-        t = torch.as_tensor(np.asarray(x, dtype=np.float64))
-        if t.shape != (self.n_inputs,):
-            raise ValueError(f"state must have shape ({self.n_inputs},), got {tuple(t.shape)}")
-        return t
+    def __len__(self) -> int:
+        return len(self.learning_rate)
 
-    def _q_all(self, x: torch.Tensor) -> torch.Tensor:
-        """Q of every behaviour at x: all the per-behaviour networks in one batched pass."""
-        h = torch.tanh(self.w1 @ x + self.b1)  # (A, H)
-        return (h * self.w2).sum(dim=-1) + self.b2  # (A,)
+    def _params(self, robots: np.ndarray, action: np.ndarray | None = None) -> list[Any]:
+        """The networks of `robots`: every behaviour's, or the one `action` each."""
+        index = self.xp.asarray(robots) if action is None else (
+            self.xp.asarray(robots), self.xp.asarray(action)
+        )  # fmt: skip
+        return [getattr(self, name)[index] for name in PARAM_NAMES]
 
-    def values(self, x: np.ndarray) -> np.ndarray:
-        """Q value of every behaviour for state x, as float64 numpy (used at each decision)."""
-        with torch.no_grad():
-            return self._q_all(self._as_input(x)).numpy()
+    def values(self, robots: np.ndarray, x: np.ndarray) -> np.ndarray:
+        """(k, A) Q value of every behaviour of each robot in `robots` (k,) at its state x."""
+        x = self.xp.asarray(self._as_input(x, len(robots)))
+        q, _ = forward(self.xp, *self._params(robots), x)
+        return np.asarray(q)
 
-    def select(self, q: np.ndarray, rng: np.random.Generator) -> int:
-        """Sample a behaviour from the Boltzmann-Gibbs distribution over q, using the run's rng
-        so that all randomness of a run comes from seeded generators."""
-        cdf = np.cumsum(boltzmann_probabilities(q, self.cfg.temperature))
-        index = int(np.searchsorted(cdf, rng.random() * cdf[-1], side="right"))
-        return min(index, len(cdf) - 1)
+    def select(self, robots: np.ndarray, q: np.ndarray, u: np.ndarray) -> np.ndarray:
+        """(k,) a behaviour for each robot, drawn from the Boltzmann-Gibbs distribution over
+        its q (k, A) with one uniform number u (k,) from the robot's own stream."""
+        cdf = np.cumsum(boltzmann_probabilities(q, self.temperature[robots]), axis=-1)
+        index = np.sum(cdf <= (u * cdf[:, -1])[:, None], axis=-1)
+        return np.minimum(index, self.n_actions - 1)
 
     def learn(
         self,
+        robots: np.ndarray,
         x: np.ndarray,
-        action: int,
-        reward: float,
+        action: np.ndarray,
+        reward: np.ndarray,
         y: np.ndarray,
-        rng: np.random.Generator,
-        seconds: float,
-    ) -> float:
-        """Learn from a new experience that took `seconds`, then replay remembered ones.
+        seconds: np.ndarray,
+    ) -> np.ndarray:
+        """Each robot in `robots` learns from its new experience (x, action, reward, y) that
+        took `seconds`, then replays remembered ones; returns the new experiences' TD errors.
 
-        Replays accrue at `replay_rate` per simulated second. Returns the new experience's
-        TD error before the update.
+        Replays accrue at `replay_rate` per simulated second. A robot's replays run in order,
+        each on the weights the last one left; the k-th replays of all robots run together.
         """
-        td_error = self.update(x, action, reward, y, seconds)
-        size = self.cfg.replay_size
-        if size == 0:
+        robots = np.asarray(robots, dtype=np.int64)
+        td_error = self.update(robots, x, action, reward, y, seconds)
+        if self.replay_size == 0:
             return td_error
-        slot = self._replay_n % size
-        self._replay_x[slot], self._replay_y[slot] = x, y
-        self._replay_a[slot], self._replay_r[slot] = action, reward
-        self._replay_s[slot] = seconds
-        self._replay_n += 1
-        stored = min(self._replay_n, size)
-        self._replay_due += self.cfg.replay_rate * seconds
-        count = int(self._replay_due)
-        self._replay_due -= count
-        for i in rng.integers(stored, size=count):
-            self.update(
-                self._replay_x[i], int(self._replay_a[i]), float(self._replay_r[i]),
-                self._replay_y[i], float(self._replay_s[i]),
+        slot = self._replay_n[robots] % self.replay_size
+        self._replay_x[robots, slot], self._replay_y[robots, slot] = x, y
+        self._replay_a[robots, slot], self._replay_r[robots, slot] = action, reward
+        self._replay_s[robots, slot] = seconds
+        self._replay_n[robots] += 1
+        stored = np.minimum(self._replay_n[robots], self.replay_size)
+        self._replay_due[robots] += self.replay_rate[robots] * seconds
+        count = np.floor(self._replay_due[robots]).astype(np.int64)
+        self._replay_due[robots] -= count
+        picks = [
+            self.random.integers(size, n, rows=np.array([robot]))[0]
+            for robot, size, n in zip(robots, stored, count, strict=True)
+        ]
+        for k in range(int(count.max(initial=0))):
+            now = np.flatnonzero(count > k)
+            who = robots[now]
+            i = np.array([picks[j][k] for j in now])
+            self._step(
+                who, self._replay_x[who, i], self._replay_a[who, i], self._replay_r[who, i],
+                self._replay_y[who, i], self._replay_s[who, i],
             )  # fmt: skip
         return td_error
 
-    def backup(self, reward: float, next_value: float, seconds: float) -> float:
-        """The target util(x, a) of an experience: R + gamma * eval(y) per decision, or
-        its semi-Markov form when `discount_seconds` is set (see LearnerConfig)."""
-        gamma, tau = self.cfg.discount, self.cfg.discount_seconds
-        if tau == 0.0:
-            return reward + gamma * next_value
-        g = gamma ** (seconds / tau)
-        return reward * (1.0 - g) / (1.0 - gamma) + g * next_value
+    def backup(self, robots: np.ndarray, reward: Any, next_value: Any, seconds: Any) -> Any:
+        """The targets util(x, a): R + gamma * eval(y) per decision, or the semi-Markov form
+        where `discount_seconds` is set (see LearnerConfig)."""
+        xp = self.xp
+        gamma = xp.asarray(self.discount[robots])
+        tau = xp.asarray(self.discount_seconds[robots])
+        reward, seconds = xp.asarray(reward), xp.asarray(seconds)
+        g = gamma ** (seconds / xp.where(tau > 0.0, tau, 1.0))
+        timed = reward * (1.0 - g) / (1.0 - gamma) + g * next_value
+        return xp.where(tau > 0.0, timed, reward + gamma * next_value)
 
     def update(
-        self, x: np.ndarray, action: int, reward: float, y: np.ndarray, seconds: float = 0.0
-    ) -> float:
-        """One Q-learning backup on the experience (x, action, reward, y) that took `seconds`.
+        self,
+        robots: np.ndarray,
+        x: np.ndarray,
+        action: np.ndarray,
+        reward: np.ndarray,
+        y: np.ndarray,
+        seconds: np.ndarray,
+    ) -> np.ndarray:
+        """One Q-learning backup for each robot in `robots` on its experience (x, action,
+        reward, y) that took `seconds`; returns the TD errors target - Q_a(x) before it.
 
-        The target (`backup`) is fixed before learning; then network `action` alone takes
-        `updates_per_decision` SGD steps on 0.5 * (Q_a(x) - target)^2. Returns the TD error
-        target - Q_a(x) before the update.
+        The targets (`backup`) are fixed before learning; then each robot's network `action`
+        alone takes `updates_per_decision` SGD steps on 0.5 * (Q_a(x) - target)^2.
         """
-        if not 0 <= action < self.n_actions:
+        robots = np.asarray(robots, dtype=np.int64)
+        k = len(robots)
+        action, reward = np.asarray(action, dtype=np.int64), np.asarray(reward, dtype=np.float64)
+        seconds = np.broadcast_to(np.asarray(seconds, dtype=np.float64), (k,)).copy()
+        if np.any((action < 0) | (action >= self.n_actions)):
             raise ValueError(f"action must be in [0, {self.n_actions}), got {action!r}")
-        if not math.isfinite(reward):
+        if not np.all(np.isfinite(reward)):
             raise ValueError(f"reward must be finite, got {reward!r}")
-        if self.cfg.discount_seconds > 0.0 and not (math.isfinite(seconds) and seconds > 0.0):
+        timed = self.discount_seconds[robots] > 0.0
+        if np.any(timed & ~(np.isfinite(seconds) & (seconds > 0.0))):
             raise ValueError(
                 f"seconds = {seconds!r}: with discount_seconds set, pass the experience's "
                 f"duration (finite, > 0)"
             )
-        xt = self._as_input(x)
-        with torch.no_grad():
-            target = self.backup(reward, self._q_all(self._as_input(y)).max(), seconds)
+        self._as_input(x, k), self._as_input(y, k)
+        return self._step(robots, x, action, reward, y, seconds)
 
-        net = self._nets[action]
-        w1, b1, w2, b2 = net
-        td_error = 0.0
-        for step in range(self.cfg.updates_per_decision):
-            q = torch.dot(torch.tanh(torch.addmv(b1, w1, xt)), w2) + b2
-            error = q.detach() - target
-            if step == 0:
-                td_error = -float(error)
-            # d/dtheta of 0.5 * (q - target)^2 is (q - target) * dq/dtheta: back-propagating q
-            # with the error as its output gradient gives exactly the loss gradient, cheaper.
-            grads = torch.autograd.grad(q, net, grad_outputs=error)
-            with torch.no_grad():
-                for p, g in zip(net, grads, strict=True):
-                    p.add_(g, alpha=-self.cfg.learning_rate)
-        return td_error
+    def _step(self, robots, x, action, reward, y, seconds) -> np.ndarray:
+        """`update` on experiences already checked (new ones, or replayed ones)."""
+        xp = self.xp
+        x, y = xp.asarray(x), xp.asarray(y)
+        q_next, _ = forward(xp, *self._params(robots), y)
+        target = self.backup(robots, reward, xp.max(q_next, axis=-1), seconds)
+        w1, b1, w2, b2 = self._params(robots, action)
+        rate = xp.asarray(self.learning_rate[robots])
+        td_error = None
+        for _ in range(self.updates_per_decision):
+            q, hidden = forward(xp, w1, b1, w2, b2, x)
+            error = q - target
+            if td_error is None:
+                td_error = -error
+            # The gradient of 0.5 * (q - target)^2, layer by layer, scaled by the step size.
+            step = rate * error
+            grad_hidden = step[:, None] * w2 * (1.0 - hidden * hidden)
+            w1 = w1 - grad_hidden[:, :, None] * x[:, None, :]
+            b1 = b1 - grad_hidden
+            w2 = w2 - step[:, None] * hidden
+            b2 = b2 - step
+        index = (xp.asarray(robots), xp.asarray(action))
+        for name, value in zip(PARAM_NAMES, (w1, b1, w2, b2), strict=True):
+            getattr(self, name)[index] = value
+        return np.asarray(td_error)
 
-    def state_dict(self) -> dict[str, torch.Tensor]:
-        """Copies of the stacked parameters, for saving a learner (torch.save-able)."""
-        return {name: getattr(self, name).detach().clone() for name in PARAM_NAMES}
+    def _as_input(self, x: np.ndarray, k: int) -> np.ndarray:
+        """k state vectors, refusing the wrong shape."""
+        x = np.asarray(x, dtype=np.float64)
+        if x.shape != (k, self.n_inputs):
+            raise ValueError(f"states must have shape ({k}, {self.n_inputs}), got {x.shape}")
+        return x
 
-    def load_state_dict(self, state: dict[str, torch.Tensor]) -> None:
+    def state_dict(self) -> dict[str, np.ndarray]:
+        """Copies of the stacked parameters (B, ...), for saving a learner."""
+        return {name: np.array(getattr(self, name)) for name in PARAM_NAMES}
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
         """Restore parameters saved by state_dict(); shapes must match this learner."""
         for name in PARAM_NAMES:
             current = getattr(self, name)
             if name not in state:
                 raise ValueError(f"state_dict is missing {name!r}")
-            value = torch.as_tensor(state[name], dtype=DTYPE)
-            if value.shape != current.shape:
+            value = np.asarray(state[name], dtype=np.float64)
+            if value.shape != tuple(current.shape):
                 raise ValueError(
-                    f"state_dict {name!r} has shape {tuple(value.shape)}, "
-                    f"expected {tuple(current.shape)}"
+                    f"state_dict {name!r} has shape {value.shape}, expected {tuple(current.shape)}"
                 )
-            with torch.no_grad():
-                current.copy_(value)
+            setattr(self, name, self.xp.asarray(value.copy()))
+
+
+def learner_random(seeds: Sequence[int]) -> Random:
+    """The learner streams of the given trial seeds (initial weights, replay draws)."""
+    return Random([seed_streams(s)["learner"] for s in seeds])

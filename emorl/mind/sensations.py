@@ -2,8 +2,9 @@
 
 Gadanho & Hallam (1998) give the robot eight feelings (Hunger, Pain, Restlessness, Temperature,
 Eating, Smell, Warmth, Proximity); each is a body sensation plus a hormone (emorl.mind.emotions).
-This module turns one control step's observation into the eight sensations (SPEC 5.1). Three of
-them have memory, so `Sensations` is stateful:
+This module turns one control step's observations of B robots into their eight sensations
+(SPEC 5.1), each robot with its own config. Three of them have memory, so `Sensations` is
+stateful:
 
 - Pain follows the contact force up at once and decays afterwards, so a bump hurts for a while.
 - Restlessness grows while the robot has stayed in one place and falls when it moves; the mind
@@ -17,10 +18,13 @@ for the control period, so changing `dt` changes nothing else.
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, fields
 
 import numpy as np
+
+from emorl.arrays import namespace, per_robot, shared
+from emorl.world.sensing import light_level
 
 SENSATIONS: tuple[str, ...] = (
     "hunger",
@@ -138,93 +142,88 @@ class BodyRanges:
 
 
 class Sensations:
-    """Turns each control step's observation into the eight sensations, in SENSATIONS order.
+    """Turns each control step's observations of B robots into their sensations, (B, 8) in
+    SENSATIONS order.
 
-    Observation keys (numpy arrays): "energy" (1,) in [0, 1]; "contact_force" (1,) N on the
-    robot body; "wheel_commands" (2,) in Khepera units; "eating" (1,) energy/s; "odour" (1,) in
-    [0, 1]; "light" (8,) ambient counts; "ir" (8,) proximity counts; "odometry" (3,) x, y (m),
-    yaw (rad) from the wheel encoders.
+    Observation keys, arrays over the B robots: "energy" (B,) in [0, 1]; "contact_force" (B,)
+    N on the robot body; "wheel_commands" (B, 2) in Khepera units; "eating" (B,) energy/s;
+    "odour" (B,) in [0, 1]; "light" (B, 8) ambient counts; "ir" (B, 8) proximity counts;
+    "odometry" (B, 3) x, y (m), yaw (rad) from the wheel encoders.
     """
 
-    def __init__(self, cfg: SensationConfig, ranges: BodyRanges, dt: float) -> None:
+    def __init__(
+        self, configs: Sequence[SensationConfig], ranges: Sequence[BodyRanges], dt: float
+    ) -> None:
         if not (math.isfinite(dt) and dt > 0.0):
             raise ValueError(f"dt must be a finite number of seconds > 0, got {dt!r}")
-        self.cfg = cfg
-        self.ranges = ranges
         self.dt = dt
         # Exact per-step factors of the continuous-time rules, so dt changes nothing else.
-        self._pain_keep = math.exp(-dt / cfg.pain_decay_time)
-        self._temperature_alpha = -math.expm1(-dt / cfg.temperature_time_constant)
-        self._restless_up = cfg.restlessness_growth_rate * dt
-        self._restless_down = cfg.restlessness_fall_rate * dt
-        self._light_span = ranges.light_dark - ranges.light_bright
-        # Ring buffer of the odometry positions (as x + iy) over the stillness window, newest
-        # included, and scratch space for their distances to the current position.
-        self._positions = np.zeros(max(1, round(cfg.stillness_window / dt)) + 1, dtype=complex)
-        self._offsets = np.zeros_like(self._positions)
-        self._distances = np.zeros(len(self._positions))
-        self._zeros = np.zeros(len(SENSATIONS))
-        self._ones = np.ones(len(SENSATIONS))
+        self.pain_keep = np.exp(-dt / per_robot(configs, "pain_decay_time"))
+        self.pain_scale = per_robot(configs, "pain_force_scale")
+        self.temperature_alpha = -np.expm1(-dt / per_robot(configs, "temperature_time_constant"))
+        self.restless_up = per_robot(configs, "restlessness_growth_rate") * dt
+        self.restless_down = per_robot(configs, "restlessness_fall_rate") * dt
+        self.stillness_distance = per_robot(configs, "stillness_distance")
+        for name in ("ir_max", "light_dark", "light_bright", "max_eating_rate", "full_speed"):
+            setattr(self, name, per_robot(ranges, name))
+        window = max(1, round(shared(configs, "stillness_window") / dt)) + 1
+        self.history_x = np.zeros((len(configs), window))
+        self.history_y = np.zeros((len(configs), window))
+        """(B, W) the odometry positions over the stillness window, newest included."""
         self.reset()
 
     def reset(self) -> None:
         """Forget all memory: no pain, no restlessness, cold motors, no position history."""
-        self._pain = 0.0
-        self._restlessness = 0.0
-        self._temperature = 0.0
-        self._head = 0
-        self._filled = 0
+        n = len(self.history_x)
+        self.pain, self.restlessness, self.temperature = np.zeros(n), np.zeros(n), np.zeros(n)
+        self.head, self.filled = 0, 0
 
-    def reset_restlessness(self) -> None:
-        """Called when the selected behaviour changes: the paper resets restlessness then."""
-        self._restlessness = 0.0
+    def reset_restlessness(self, robots) -> None:
+        """The paper resets restlessness when the selected behaviour changes: (B,) mask."""
+        self.restlessness = np.where(robots, 0.0, self.restlessness)
 
-    def _is_still(self, position: complex) -> bool:
-        """True when every position over the last window lies within the stillness radius."""
-        positions = self._positions
-        positions[self._head] = position
-        self._head = (self._head + 1) % len(positions)
-        self._filled = min(self._filled + 1, len(positions))
-        if self._filled < len(positions):
-            return False  # Less than a whole window of history: no evidence of stillness yet.
-        # The oldest position (next to be overwritten) settles the common, moving case cheaply.
-        if abs(position - positions.item(self._head)) >= self.cfg.stillness_distance:
-            return False
-        np.subtract(positions, position, out=self._offsets)
-        np.abs(self._offsets, out=self._distances)
-        return self._distances.item(self._distances.argmax()) < self.cfg.stillness_distance
+    def is_still(self, x, y) -> np.ndarray:
+        """(B,) whether every position over the last window lies within the stillness radius
+        of the current one (x, y), (B,) each; False until a whole window of history exists."""
+        xp = namespace(x)
+        window = self.history_x.shape[1]
+        self.history_x[:, self.head], self.history_y[:, self.head] = x, y
+        self.head = (self.head + 1) % window
+        self.filled = min(self.filled + 1, window)
+        if self.filled < window:
+            return xp.zeros(x.shape[0], dtype=xp.bool)
+        distance = xp.hypot(self.history_x - x[:, None], self.history_y - y[:, None])
+        return xp.max(distance, axis=1) < self.stillness_distance
 
     def update(self, obs: Mapping[str, np.ndarray]) -> np.ndarray:
-        """Advance the memoryful sensations by one step; return all eight (a fresh array)."""
-        cfg, ranges = self.cfg, self.ranges
+        """Advance the memoryful sensations by one step; return all eight, (B, 8)."""
+        xp = namespace(obs["energy"])
+        force = xp.clip(obs["contact_force"], 0.0, None)
+        self.pain = xp.maximum(-xp.expm1(-force / self.pain_scale), self.pain * self.pain_keep)
 
-        force = max(0.0, obs["contact_force"].item(0))
-        pain_now = -math.expm1(-force / cfg.pain_force_scale)
-        self._pain = max(pain_now, self._pain * self._pain_keep)
-
-        odometry = obs["odometry"]
-        if self._is_still(complex(odometry.item(0), odometry.item(1))):
-            self._restlessness = min(1.0, self._restlessness + self._restless_up)
-        else:
-            self._restlessness = max(0.0, self._restlessness - self._restless_down)
-
-        left, right = obs["wheel_commands"].tolist()
-        usage = min(1.0, 0.5 * (abs(left) + abs(right)) / ranges.full_speed)
-        self._temperature += self._temperature_alpha * (usage - self._temperature)
-
-        brightest = min(obs["light"].tolist())
-        s = np.array(
-            (
-                1.0 - obs["energy"].item(0),
-                self._pain,
-                self._restlessness,
-                self._temperature,
-                obs["eating"].item(0) / ranges.max_eating_rate,
-                obs["odour"].item(0),
-                (ranges.light_dark - brightest) / self._light_span,
-                max(obs["ir"].tolist()) / ranges.ir_max,
-            )
+        still = self.is_still(obs["odometry"][:, 0], obs["odometry"][:, 1])
+        self.restlessness = xp.where(
+            still,
+            xp.minimum(self.restlessness + self.restless_up, 1.0),
+            xp.maximum(self.restlessness - self.restless_down, 0.0),
         )
-        np.maximum(s, self._zeros, out=s)
-        np.minimum(s, self._ones, out=s)
-        return s
+
+        speed = xp.sum(xp.abs(obs["wheel_commands"]), axis=-1)
+        usage = xp.minimum(0.5 * speed / self.full_speed, 1.0)
+        self.temperature = self.temperature + self.temperature_alpha * (usage - self.temperature)
+
+        brightest = xp.min(obs["light"], axis=-1)
+        s = xp.stack(
+            [
+                1.0 - obs["energy"],
+                self.pain,
+                self.restlessness,
+                self.temperature,
+                obs["eating"] / self.max_eating_rate,
+                obs["odour"],
+                light_level(brightest, self.light_dark, self.light_bright),
+                xp.max(obs["ir"], axis=-1) / self.ir_max,
+            ],
+            axis=-1,
+        )
+        return xp.clip(s, 0.0, 1.0)

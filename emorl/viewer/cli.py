@@ -59,7 +59,8 @@ def main(argv: list[str]) -> None:
         raise SystemExit(f"{PROG}: --export-fps must be > 0 and --export-max-frames >= 2")
     # Light imports first: a background viewer waits for the run's first rows before it
     # loads viser and MuJoCo, and at idle priority it never takes CPU from the run.
-    from emorl.viewer.live import SWEEP_FILE, idle_priority, normal_priority, wait_for_rows
+    from emorl.experiments.folders import SWEEP_FILE
+    from emorl.viewer.live import idle_priority, normal_priority, wait_for_rows
     from emorl.viewer.style import PlaybackStyle
 
     if args.background and not idle_priority():

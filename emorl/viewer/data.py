@@ -15,34 +15,17 @@ import numpy as np
 import pyarrow as pa
 
 from emorl.experiments import records
+from emorl.experiments.folders import MODEL_FILE, SWEEP_FILE
 from emorl.experiments.records import RunFolderError
-from emorl.viewer.live import MODEL_FILE, SWEEP_FILE
+from emorl.mind.behaviours import BEHAVIOURS
+from emorl.world.khepera import lamp_count
 
-REQUIRED_COLUMNS = (
-    "step",
-    "time",
-    "x",
-    "y",
-    "heading",
-    "energy",
-    "reward",
-    "bump",
-    "decision",
-    "deaths",
-    "dominant",
-    "behaviour",
-)
-REQUIRED_BLOCKS = ("ir", "wheel", "lamp_lit", "lamp_window")
-"""Array-valued keys, stored as columns key_0, key_1 ..."""
-
-STRING_COLUMNS = ("dominant", "behaviour")
 EVENT_KINDS = ("decision", "death", "collision", "emotion")
 """What the timeline can jump to: a learning decision, a death (deaths increments), a
 collision onset (bump) and a change of the dominant emotion."""
 
 TASK_NUMBERS = ("control_timestep", "odour_radius")
 """Config fields the replay needs: seconds per row and the odour disc's radius (m)."""
-_MAX_NAMES_SHOWN = 5
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
@@ -93,11 +76,12 @@ class Replay:
         return int(np.clip(index, 0, self.n - 1))
 
 
-def _missing_columns(table: pa.Table) -> list[str]:
-    names = set(table.column_names)
-    missing = [name for name in REQUIRED_COLUMNS if name not in names]
-    missing += [f"{key}_0" for key in REQUIRED_BLOCKS if f"{key}_0" not in names]
-    return missing
+def run_choices(config: dict[str, Any]) -> tuple[str, ...]:
+    """What the run's robot chose among, from its config: the behaviours or its actions."""
+    controller = config.get("mind", {}).get("controller", {})
+    if controller.get("control", "behaviours") == "behaviours":
+        return BEHAVIOURS
+    return tuple(f"action{i}" for i in range(len(controller.get("actions", ()))))
 
 
 def _events(columns: dict[str, np.ndarray], dominant: np.ndarray) -> dict[str, np.ndarray]:
@@ -154,15 +138,15 @@ def load_replay(folder: Path, model: tuple[mujoco.MjModel, str] | None = None) -
     )
     if table.num_rows == 0:
         raise RunFolderError(f"{where} has no rows; wait for the run or re-run it")
-    missing = _missing_columns(table)
-    if missing:
+    schema = records.rollout_schema(run_choices(config), lamp_count(mj_model))
+    problem = records.schema_problem(table.schema, schema)
+    if problem:
         raise RunFolderError(
-            f"{where} lacks columns {missing[:_MAX_NAMES_SHOWN]}; it was not written by"
-            " this version of emorl run, re-run it"
+            f"{where} {problem}; it was not written by this version of emorl run, re-run it"
         )
     columns: dict[str, np.ndarray] = {}
     for name, column in zip(table.column_names, table.columns, strict=True):
-        if name in STRING_COLUMNS:
+        if pa.types.is_string(column.type):
             continue
         if pa.types.is_integer(column.type) or pa.types.is_floating(column.type):
             columns[name] = column.to_numpy().astype(np.float64)

@@ -15,16 +15,15 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-MODEL_FILE = "model.xml"
-"""The run's own flattened MJCF (written by `emorl run`)."""
-SWEEP_FILE = "sweep.json"
-STATUS_FILE = "status.json"
-ROLLOUT_FILE = "rollout.parquet"
-PARTS_DIR = "rollout"
-PART_GLOB = "part-*.parquet"
-RUNNING = "running"
-"""emorl.experiments.records' names, repeated so that waiting needs no numpy (the
-viewer tests check that they agree)."""
+from emorl.experiments.folders import (
+    MODEL_FILE,
+    PART_GLOB,
+    PARTS_DIR,
+    ROLLOUT_FILE,
+    STATUS_FILE,
+)
+from emorl.experiments.folders import STATE_RUNNING as RUNNING
+
 _PRIORITY = 0
 """sched_param priority: the only value SCHED_IDLE and SCHED_OTHER accept."""
 

@@ -20,14 +20,14 @@ import viser
 import viser.transforms as vtf
 from mjviser.conversions import create_primitive_mesh, get_body_name, is_fixed_body, merge_geoms
 
+from emorl.experiments.folders import MODEL_FILE
 from emorl.experiments.records import RunFolderError
-from emorl.viewer.data import MODEL_FILE, Replay
+from emorl.viewer.data import Replay
 from emorl.viewer.style import EMOTION_RGB, FALLBACK_RGB, Rgb, SceneStyle
+from emorl.world.khepera import VISIBLE_GROUPS
 
 ROBOT_PATH = "/robot"
 """Scene name of the robot's root body frame; its position and wxyz are the replayed pose."""
-VISIBLE_GROUPS = (0, 1, 2)
-"""Geom groups drawn: walls and floor, lamps, robot (as MuJoCo's viewer shows by default)."""
 LAMP_NAME = "lamp{index}"
 IR_SITE_NAME = "ir{index}"
 IR_TABLE_DISTANCE = "ir_table_distance"

@@ -202,7 +202,7 @@ def table() -> tuple[Check, ...]:
 def sensor_in_body(physics: KheperaPhysics, sensor: int) -> tuple[np.ndarray, np.ndarray]:
     """Position (2,) and unit axis (2,) of a sensor in the robot's frame, in the plane."""
     positions, axes = physics.sensor_frames()
-    body = physics.layout.robot_body
+    body = physics.arena.layout.robot_body
     rotation = physics.data.xmat[body].reshape(3, 3)
     local = (positions[sensor] - physics.data.xpos[body]) @ rotation
     axis = axes[sensor] @ rotation
@@ -232,14 +232,19 @@ class Rig:
         self.env: control.Environment = make_environment(config or TaskConfig(), seed)
         self.env.reset()
         self.physics: KheperaPhysics = self.env.physics
-        self.ir = InfraRed(self.physics)
-        self.rng = np.random.RandomState(seed)
+        self.arena = self.physics.arena
+        self.ir = InfraRed(self.arena)
+        self.rng = np.random.default_rng(seed)
         self._light: dict[str, Light] = {}
 
     def light(self, mode: LightModelName = "proxy") -> Light:
         if mode not in self._light:
-            self._light[mode] = Light(self.physics, mode)
+            self._light[mode] = Light(self.arena, mode)
         return self._light[mode]
+
+    def noise(self) -> np.ndarray:
+        """(NOISY_SAMPLES, 8) uniform numbers in [0, 1): one row per noisy reading."""
+        return self.rng.random((NOISY_SAMPLES, 8))
 
     # Motion -------------------------------------------------------------------
 
@@ -250,7 +255,7 @@ class Rig:
         reach = abs(max(left, right, key=abs)) * SPEED_UNIT * duration + self.robot_radius()
         self._require_room(np.array([*OPEN_FLOOR, self.sensor_height()]), reach)
         p.place_robot(*OPEN_FLOOR, 0.0)
-        self.env.task.energy = 1.0  # a run must not end in a starvation respawn
+        self.env.task.rules.energy[:] = 1.0  # a run must not end in a starvation respawn
         dt = self.env.control_timestep()
         poses = []
         for step in range(int(round(duration / dt))):
@@ -278,7 +283,7 @@ class Rig:
     # Placement ----------------------------------------------------------------
 
     def robot_radius(self) -> float:
-        return float(self.physics.model.geom_size[self.physics.layout.chassis_geom, 0])
+        return float(self.arena.model.geom_size[self.arena.layout.chassis_geom, 0])
 
     def sensor_height(self) -> float:
         """Height of the sensors above the floor with the robot at rest (m)."""
@@ -299,7 +304,7 @@ class Rig:
     def _require_room(self, point: np.ndarray, reach: float) -> None:
         angles = np.linspace(0.0, 2.0 * np.pi, ROOM_RAYS, endpoint=False)
         directions = np.stack([np.cos(angles), np.sin(angles), np.zeros_like(angles)], axis=1)
-        clearance = self.physics.clearance(point, directions)
+        clearance = self.arena.clearance(point, directions)
         if np.any((clearance >= 0.0) & (clearance < reach)):
             raise RuntimeError(
                 f"fidelity: less than {reach:.3f} m of free floor around {point[:2]}; the arena"
@@ -313,12 +318,12 @@ class Rig:
         p = self.physics
         start = np.array([*OPEN_FLOOR, self.sensor_height()])
         look = np.array([np.cos(WALL_BEARING), np.sin(WALL_BEARING), 0.0])
-        wall = start + p.clearance(start, look[None])[0] * look
+        wall = start + self.arena.clearance(start, look[None])[0] * look
         self.place_sensor(FRONT_SENSORS[0], wall, distance, WALL_BEARING)
-        ranges = p.ir_ranges()
-        noisy = np.mean([self.ir.read(ranges, self.rng) for _ in range(NOISY_SAMPLES)], axis=0)
+        ranges = np.broadcast_to(p.ir_ranges(), (NOISY_SAMPLES, *p.ir_ranges().shape))
+        noisy = np.mean(self.ir.read(ranges, self.noise(), self.noise()), axis=0)
         front = list(FRONT_SENSORS)
-        return self.ir.clean(ranges)[front], noisy[front]
+        return self.ir.clean(ranges[:1])[0, front], noisy[front]
 
     def light_on_axis(
         self,
@@ -329,30 +334,27 @@ class Rig:
         lit: bool = True,
     ) -> tuple[float, float]:
         """Clean and mean noisy counts of LIGHT_SENSOR looking at one lamp `distance` away."""
-        p = self.physics
-        target = p.lamp_positions()[lamp]
+        target = self.arena.lamp_positions()[lamp]
         self.place_sensor(LIGHT_SENSOR, target, distance, bearing)
         light = self.light(mode)
-        mask = np.zeros(len(p.layout.lamp_geoms), dtype=bool)
-        mask[lamp] = lit
-        signal = light.contributions(mask).sum(axis=0)
-        noisy = np.mean([light.read(signal, self.rng) for _ in range(NOISY_SAMPLES)], axis=0)
-        return float(light.counts(signal)[LIGHT_SENSOR]), float(noisy[LIGHT_SENSOR])
+        mask = np.zeros((1, self.arena.n_lamps), dtype=bool)
+        mask[0, lamp] = lit
+        positions, axes = self.physics.sensor_frames()
+        signal = light.contributions(positions[None], axes[None], mask).sum(axis=1)
+        noisy = np.mean(light.read(np.repeat(signal, NOISY_SAMPLES, axis=0), self.noise()), axis=0)
+        return float(light.counts(signal)[0, LIGHT_SENSOR]), float(noisy[LIGHT_SENSOR])
 
     def touching_distance(self, lamp: int = LIGHT_LAMP) -> float:
         """Sensor-to-lamp-centre distance (m) when the rim touches the lamp on the axis."""
-        radius = self.physics.model.geom_size[self.physics.layout.lamp_geoms[lamp], 0]
-        return float(radius + self.rim_gap(LIGHT_SENSOR))
+        return self.arena.lamp_radius(lamp) + self.rim_gap(LIGHT_SENSOR)
 
     def light_occluded(self) -> tuple[float, float]:
         """Counts looking at a lamp through an inner wall at OCCLUSION_DISTANCE."""
-        p = self.physics
         lamp = OCCLUSION_LAMP
         reading = self.light_on_axis(OCCLUSION_DISTANCE, lamp=lamp, bearing=OCCLUSION_BEARING)
-        position, axis = p.sensor_frames()
-        free = p.clearance(position[LIGHT_SENSOR], axis[LIGHT_SENSOR][None])[0]
-        radius = p.model.geom_size[p.layout.lamp_geoms[lamp], 0]
-        if not 0.0 <= free < OCCLUSION_DISTANCE - radius:
+        position, axis = self.physics.sensor_frames()
+        free = self.arena.clearance(position[LIGHT_SENSOR], axis[LIGHT_SENSOR][None])[0]
+        if not 0.0 <= free < OCCLUSION_DISTANCE - self.arena.lamp_radius(lamp):
             raise RuntimeError(
                 "fidelity: no wall between the sensor and the lamp; the arena changed, move"
                 " OCCLUSION_* in emorl/world/fidelity.py"

@@ -1,41 +1,49 @@
-"""The Khepera in its arena: loading the MJCF and a `Physics` with named accessors.
+"""The Khepera in its arena: the MJCF, what emorl reads of it, and a dm_control Physics.
 
-Tasks and tools read the robot through the methods of `KheperaPhysics`
-(`ir_ranges()`, `wheel_speeds()`, `pose()`, ...) so that no code outside this
-module indexes raw `data` arrays. The indices are resolved once per model, by
-name, in `Layout`, which is also where a model lacking a required part is
-refused with a one-line error naming the file and the part.
+`load_arena(path)` compiles an arena MJCF, adds the contact sensors emorl reads, and checks
+that the model has every part emorl needs (a one-line error names the file and the part).
+The `Arena` it returns holds the compiled model and the world's static facts: the lamps,
+the sensor tables of `<custom>`, the lamps' shadows, and ray queries against the walls.
+
+Every reading of a robot is a MuJoCo sensor, so one robot's state is one row of
+`sensordata`. `Layout` names the parts of that row (`ir_ranges`, `pose`, `touching`, ...)
+for any number of rows at once; no code outside this module indexes raw MuJoCo arrays.
+`KheperaPhysics` is the dm_control Physics of one robot, with the same named readings.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import functools
+import hashlib
 from pathlib import Path
+from typing import Any
 
 import mujoco as mj
 import numpy as np
 from dm_control import mujoco
+
+from emorl.arrays import namespace
 
 ASSETS = Path(__file__).resolve().parent.parent / "assets"
 if not ASSETS.is_dir():  # a source checkout keeps the assets beside the package
     ASSETS = Path(__file__).resolve().parents[2] / "assets"
 ARENA_XML = ASSETS / "arena.xml"
 
+WALL_GROUP, LAMP_GROUP, VISUAL_GROUP, COLLISION_GROUP = 0, 1, 2, 3
+"""Geom groups of the MJCF: walls and floor, lamps, the robot's visual and collision geoms."""
+OCCLUDER_GROUPS = (WALL_GROUP, LAMP_GROUP)
+"""Geom groups a ray to or from a lamp can hit: the robot never shades its own sensors."""
+VISIBLE_GROUPS = (WALL_GROUP, LAMP_GROUP, VISUAL_GROUP)
+"""Geom groups the viewer draws (what MuJoCo's own viewer shows by default)."""
+
 N_IR = 8
 RAY_SUFFIXES = ("", "_left", "_right")
 """Each IR sensor is a centre ray plus two side rays (its aperture)."""
-
-ROBOT_GROUP = 2
-OCCLUDER_GROUPS = (0, 1)
-"""Geom groups a light ray can hit: walls and floor (0) and lamps (1), never the robot (2)."""
-
-_SENSOR_STAGE = int(mj.mjtDisableBit.mjDSBL_SENSOR)
-"""The disable flag of MuJoCo's sensor stage (see `KheperaPhysics.step`)."""
-_RK4 = int(mj.mjtIntegrator.mjINT_RK4)
-_XMAT_SIZE = 9
-"""A frame's rotation in `site_xmat`: 3 x 3, row-major."""
-_Z_AXIS_COLUMN = np.array([2, 5, 8])
-"""Flat indices of a rotation's third column (the frame's z axis) within its 9 numbers."""
+HOME_KEY = "home"
+"""The keyframe of the robot at rest: poses are this keyframe moved and turned."""
+TOUCH_PREFIX = "touch_"
+"""Name prefix of the contact sensors `instrument` adds: touch_<wall or lamp geom>."""
 
 REQUIRED_NUMERICS = (
     "ir_table_distance",
@@ -47,51 +55,114 @@ REQUIRED_NUMERICS = (
     "light_table_counts",
     "light_noise",
     "light_simulator",
+    "light_shadow_grid",
 )
+
+_BAD_STATE = (
+    mj.mjtWarning.mjWARN_BADQPOS,
+    mj.mjtWarning.mjWARN_BADQVEL,
+    mj.mjtWarning.mjWARN_BADQACC,
+)
+"""MuJoCo warnings after which it resets the state: the physics of that robot blew up."""
 
 
 class ModelError(ValueError):
     """The MJCF file is missing, malformed, or lacks a part emorl needs."""
 
 
+# --------------------------------------------------------------------------- reading rows
+
+
 @dataclasses.dataclass(frozen=True)
 class Layout:
-    """Indices of the parts emorl uses, resolved by name once per compiled model."""
+    """Where each reading sits in a `sensordata` row, and the body facts that go with it.
 
-    ir_adr: np.ndarray
-    """(8, 3) sensordata addresses of the rangefinders: centre, left and right ray."""
-    sensor_site: np.ndarray
-    """(8,) site ids of the IR/light sensors (their z axis is the sensor axis)."""
-    sensor_axis_index: np.ndarray
-    """(3, 8) flat indices into `site_xmat` of the sensors' z axes, x, y and z rows."""
-    bumper_adr: int
-    """sensordata address of the bumper's touch sensor."""
-    wheel_qvel: np.ndarray
-    """(2,) qvel addresses of the left and right wheel hinges."""
+    Every accessor takes rows of shape (B, nsensordata), from B robots, in any array
+    namespace, and returns a (B, ...) array.
+    """
+
+    ir: np.ndarray
+    """(24,) addresses of the rangefinders, sensor by sensor: centre, left, right ray."""
+    bumper: int
+    """Address of the bumper's touch sensor."""
+    wheels: np.ndarray
+    """(2,) addresses of the left and right wheel speed sensors (rad/s)."""
     wheel_gear: np.ndarray
     """(2,) actuator gears: wheel rad/s times gear = Khepera speed units."""
-    root_qpos: int
-    """qpos address of the robot's free joint."""
-    root_qvel: int
-    """qvel address of the robot's free joint."""
-    robot_body: int
-    """Body id of the chassis."""
-    chassis_geom: int
-    robot_geoms: np.ndarray
-    """Geoms of the robot's bodies (chassis, casters, wheels)."""
+    body_pos: np.ndarray
+    """(3,) addresses of the robot frame's world position."""
+    body_quat: np.ndarray
+    """(4,) addresses of the robot frame's world orientation (w, x, y, z)."""
+    light_pos: np.ndarray
+    """(24,) addresses of the light sensors' world positions, sensor by sensor."""
+    light_axis: np.ndarray
+    """(24,) addresses of the light sensors' world axes, sensor by sensor."""
+    touch: np.ndarray
+    """(G,) addresses of the contact sensors, chassis against each obstacle."""
     obstacle_geoms: np.ndarray
-    """Walls and lamps: contacts of the chassis with these are collisions."""
-    is_obstacle: np.ndarray
-    """(ngeom,) True for the geoms in `obstacle_geoms` (a lookup table by geom id)."""
+    """(G,) geom ids of the walls and lamps, in the order of `touch`."""
+    lamp_obstacles: np.ndarray
+    """(L,) index into `obstacle_geoms` of each lamp's geom."""
     lamp_geoms: np.ndarray
     """(L,) the solid cylinder of each lamp, lamp0, lamp1, ..."""
     lamp_lights: np.ndarray
     """(L,) the light of each lamp (position, intensity, attenuation)."""
     lamp_bodies: np.ndarray
+    root_qpos: int
+    """qpos address of the robot's free joint."""
+    robot_body: int
+    chassis_geom: int
     floor_geom: int
+    home_key: int
     wheel_radius: float
     axle: float
     """Distance between the wheels' contact points (m)."""
+
+    @property
+    def n_lamps(self) -> int:
+        return len(self.lamp_geoms)
+
+    def ir_ranges(self, rows: Any) -> Any:
+        """(B, 8, 3) rangefinder distances in metres, -1 where a ray hits nothing."""
+        xp = namespace(rows)
+        return xp.reshape(xp.take(rows, xp.asarray(self.ir), axis=1), (-1, N_IR, 3))
+
+    def bumper_force(self, rows: Any) -> Any:
+        """(B,) total contact normal force on the chassis rim (N)."""
+        return rows[:, self.bumper]
+
+    def wheel_rates(self, rows: Any) -> Any:
+        """(B, 2) wheel speeds, left and right, in rad/s (what the encoders count)."""
+        xp = namespace(rows)
+        return xp.take(rows, xp.asarray(self.wheels), axis=1)
+
+    def wheel_speeds(self, rows: Any) -> Any:
+        """(B, 2) wheel speeds in Khepera units (8 mm/s)."""
+        xp = namespace(rows)
+        return self.wheel_rates(rows) * xp.asarray(self.wheel_gear)
+
+    def position(self, rows: Any) -> Any:
+        """(B, 3) world position of the robot's frame (m)."""
+        xp = namespace(rows)
+        return xp.take(rows, xp.asarray(self.body_pos), axis=1)
+
+    def heading(self, rows: Any) -> Any:
+        """(B,) heading of the robot in the world (rad): the yaw of its orientation."""
+        xp = namespace(rows)
+        w, z = rows[:, self.body_quat[0]], rows[:, self.body_quat[3]]
+        return 2.0 * xp.atan2(z, w)
+
+    def sensor_frames(self, rows: Any) -> tuple[Any, Any]:
+        """World positions (B, 8, 3) and unit axes (B, 8, 3) of the eight sensors."""
+        xp = namespace(rows)
+        positions = xp.take(rows, xp.asarray(self.light_pos), axis=1)
+        axes = xp.take(rows, xp.asarray(self.light_axis), axis=1)
+        return xp.reshape(positions, (-1, N_IR, 3)), xp.reshape(axes, (-1, N_IR, 3))
+
+    def touching(self, rows: Any) -> Any:
+        """(B, G) whether the chassis touches each wall and lamp (`obstacle_geoms` order)."""
+        xp = namespace(rows)
+        return xp.take(rows, xp.asarray(self.touch), axis=1) > 0.0
 
 
 def _require(model: mj.MjModel, kind: mj.mjtObj, name: str, what: str, source: str) -> int:
@@ -101,332 +172,371 @@ def _require(model: mj.MjModel, kind: mj.mjtObj, name: str, what: str, source: s
     return index
 
 
+def _sensor_adr(model: mj.MjModel, name: str, kind: mj.mjtSensor, source: str) -> np.ndarray:
+    sid = _require(model, mj.mjtObj.mjOBJ_SENSOR, name, "sensor", source)
+    if model.sensor_type[sid] != kind:
+        raise ModelError(f"{source}: sensor '{name}' must be a {kind.name[7:].lower()} sensor")
+    return model.sensor_adr[sid] + np.arange(model.sensor_dim[sid])
+
+
 def build_layout(model: mj.MjModel, source: str) -> Layout:
     """Resolve every part emorl needs, or stop with one line naming the missing one."""
-    obj = mj.mjtObj
+    obj, sens = mj.mjtObj, mj.mjtSensor
     for name in REQUIRED_NUMERICS:
         _require(model, obj.mjOBJ_NUMERIC, name, "<custom><numeric>", source)
-    ir_adr = np.zeros((N_IR, len(RAY_SUFFIXES)), dtype=np.int64)
-    sensor_site = np.zeros(N_IR, dtype=np.int64)
-    for i in range(N_IR):
-        sensor_site[i] = _require(model, obj.mjOBJ_SITE, f"ir{i}", "site", source)
-        for j, suffix in enumerate(RAY_SUFFIXES):
-            name = f"ir{i}{suffix}"
-            _require(model, obj.mjOBJ_SITE, name, "site", source)
-            sid = _require(model, obj.mjOBJ_SENSOR, name, "rangefinder sensor", source)
-            if model.sensor_type[sid] != mj.mjtSensor.mjSENS_RANGEFINDER:
-                raise ModelError(f"{source}: sensor '{name}' must be a rangefinder")
-            ir_adr[i, j] = model.sensor_adr[sid]
-    bumper = _require(model, obj.mjOBJ_SENSOR, "bumper", "touch sensor", source)
-    wheel_qvel, wheel_gear = [], []
+    ir = [
+        _sensor_adr(model, f"ir{i}{suffix}", sens.mjSENS_RANGEFINDER, source)
+        for i in range(N_IR)
+        for suffix in RAY_SUFFIXES
+    ]
+    light_pos = [
+        _sensor_adr(model, f"light{i}_pos", sens.mjSENS_FRAMEPOS, source) for i in range(N_IR)
+    ]
+    light_axis = [
+        _sensor_adr(model, f"light{i}_axis", sens.mjSENS_FRAMEZAXIS, source) for i in range(N_IR)
+    ]
+    wheels, gears = [], []
     for side in ("left", "right"):
-        joint = _require(model, obj.mjOBJ_JOINT, f"{side}_wheel", "wheel joint", source)
+        wheels.append(_sensor_adr(model, f"{side}_wheel", sens.mjSENS_JOINTVEL, source)[0])
         act = _require(model, obj.mjOBJ_ACTUATOR, side, "wheel actuator", source)
-        wheel_qvel.append(model.jnt_dofadr[joint])
-        wheel_gear.append(model.actuator_gear[act, 0])
+        gears.append(model.actuator_gear[act, 0])
+    lamps = [f"lamp{i}" for i in range(lamp_count(model))]
+    if not lamps:
+        raise ModelError(f"{source}: missing body 'lamp0' (the world needs at least one lamp)")
+    lamp_bodies = [_require(model, obj.mjOBJ_BODY, name, "lamp body", source) for name in lamps]
+    lamp_geoms = [_require(model, obj.mjOBJ_GEOM, name, "lamp geom", source) for name in lamps]
+    lamp_lights = [_require(model, obj.mjOBJ_LIGHT, name, "lamp light", source) for name in lamps]
+    obstacles = obstacle_geoms(model)
+    touch = [
+        _sensor_adr(model, TOUCH_PREFIX + model.geom(g).name, sens.mjSENS_CONTACT, source)[0]
+        for g in obstacles
+    ]
     root = _require(model, obj.mjOBJ_JOINT, "root", "free joint", source)
-    robot_body = _require(model, obj.mjOBJ_BODY, "khepera", "body", source)
-    chassis = _require(model, obj.mjOBJ_GEOM, "chassis", "geom", source)
-    floor = _require(model, obj.mjOBJ_GEOM, "floor", "geom", source)
     left = _require(model, obj.mjOBJ_BODY, "left_wheel", "body", source)
     right = _require(model, obj.mjOBJ_BODY, "right_wheel", "body", source)
     wheel_geom = _require(model, obj.mjOBJ_GEOM, "left_wheel", "geom", source)
-
-    lamp_geoms, lamp_lights, lamp_bodies = [], [], []
-    while (body := mj.mj_name2id(model, obj.mjOBJ_BODY, f"lamp{len(lamp_geoms)}")) >= 0:
-        name = f"lamp{len(lamp_geoms)}"
-        lamp_bodies.append(body)
-        lamp_geoms.append(_require(model, obj.mjOBJ_GEOM, name, "lamp geom", source))
-        lamp_lights.append(_require(model, obj.mjOBJ_LIGHT, name, "lamp light", source))
-    if not lamp_geoms:
-        raise ModelError(f"{source}: missing body 'lamp0' (the world needs at least one lamp)")
-
-    robot_bodies = {robot_body, left, right}
-    robot_geoms = np.flatnonzero(np.isin(model.geom_bodyid, list(robot_bodies)))
-    others = np.setdiff1d(np.arange(model.ngeom), np.append(robot_geoms, floor))
     return Layout(
-        ir_adr=ir_adr,
-        sensor_site=sensor_site,
-        sensor_axis_index=sensor_site[None, :] * _XMAT_SIZE + _Z_AXIS_COLUMN[:, None],
-        bumper_adr=int(model.sensor_adr[bumper]),
-        wheel_qvel=np.array(wheel_qvel),
-        wheel_gear=np.array(wheel_gear),
-        root_qpos=int(model.jnt_qposadr[root]),
-        root_qvel=int(model.jnt_dofadr[root]),
-        robot_body=robot_body,
-        chassis_geom=chassis,
-        robot_geoms=robot_geoms,
-        obstacle_geoms=others,
-        is_obstacle=np.isin(np.arange(model.ngeom), others),
+        ir=np.concatenate(ir),
+        bumper=int(_sensor_adr(model, "bumper", sens.mjSENS_TOUCH, source)[0]),
+        wheels=np.array(wheels),
+        wheel_gear=np.array(gears),
+        body_pos=_sensor_adr(model, "body_pos", sens.mjSENS_FRAMEPOS, source),
+        body_quat=_sensor_adr(model, "body_quat", sens.mjSENS_FRAMEQUAT, source),
+        light_pos=np.concatenate(light_pos),
+        light_axis=np.concatenate(light_axis),
+        touch=np.array(touch),
+        obstacle_geoms=obstacles,
+        lamp_obstacles=np.searchsorted(obstacles, lamp_geoms),
         lamp_geoms=np.array(lamp_geoms),
         lamp_lights=np.array(lamp_lights),
         lamp_bodies=np.array(lamp_bodies),
-        floor_geom=floor,
+        root_qpos=int(model.jnt_qposadr[root]),
+        robot_body=_require(model, obj.mjOBJ_BODY, "khepera", "body", source),
+        chassis_geom=_require(model, obj.mjOBJ_GEOM, "chassis", "geom", source),
+        floor_geom=_require(model, obj.mjOBJ_GEOM, "floor", "geom", source),
+        home_key=_require(model, obj.mjOBJ_KEY, HOME_KEY, "keyframe", source),
         wheel_radius=float(model.geom_size[wheel_geom, 0]),
         axle=float(model.body_pos[left, 1] - model.body_pos[right, 1]),
     )
 
 
-@dataclasses.dataclass(frozen=True)
-class StateViews:
-    """numpy views of the `mjData` arrays read on every step, made once per `mjData`.
+def lamp_count(model: mj.MjModel) -> int:
+    """How many lamps (bodies lamp0, lamp1, ...) a model has."""
+    n = 0
+    while mj.mj_name2id(model, mj.mjtObj.mjOBJ_BODY, f"lamp{n}") >= 0:
+        n += 1
+    return n
 
-    Each access through dm_control's `physics.data` wrapper makes a new view (~1 us);
-    these are the same memory, so they always show the current state.
+
+def obstacle_geoms(model: mj.MjModel) -> np.ndarray:
+    """The walls and lamps: geoms of the occluder groups other than the floor, sorted."""
+    floor = mj.mj_name2id(model, mj.mjtObj.mjOBJ_GEOM, "floor")
+    groups = np.isin(model.geom_group, OCCLUDER_GROUPS)
+    return np.flatnonzero(groups & (np.arange(model.ngeom) != floor))
+
+
+# --------------------------------------------------------------------------- loading
+
+
+def instrument(spec: mj.MjSpec, source: str) -> None:
+    """Add a contact sensor (touch_<geom>: the chassis touches it) for every wall and lamp.
+
+    The scene file then need not list them: adding a wall to the MJCF adds its sensor.
+    """
+    model = spec.compile()
+    for name in ("chassis", "floor"):  # what the sensors and the obstacles are defined by
+        _require(model, mj.mjtObj.mjOBJ_GEOM, name, "geom", source)
+    for geom in obstacle_geoms(model):
+        name = model.geom(geom).name
+        if not name:
+            raise ModelError(f"{source}: geom {geom} (a wall or lamp) needs a name")
+        sensor = spec.add_sensor(
+            name=TOUCH_PREFIX + name,
+            type=mj.mjtSensor.mjSENS_CONTACT,
+            objtype=mj.mjtObj.mjOBJ_GEOM,
+            objname="chassis",
+            reftype=mj.mjtObj.mjOBJ_GEOM,
+            refname=name,
+        )
+        sensor.intprm[0] = 1  # data: "found", the number of such contacts
+        sensor.intprm[2] = 1  # num: one slot, the count
+
+
+def _one_line(error: BaseException) -> str:
+    return " ".join(line.strip() for line in str(error).splitlines() if line.strip())
+
+
+def compile_arena(path: Path) -> tuple[mj.MjModel, str]:
+    """The instrumented model of an arena file and its flattened MJCF."""
+    if not path.is_file():
+        raise ModelError(f"{path}: file not found (pass the path of an arena MJCF file)")
+    try:
+        spec = mj.MjSpec.from_file(str(path))
+        instrument(spec, str(path))
+        model = spec.compile()
+    except ModelError:
+        raise
+    except Exception as err:  # mujoco reports XML and compile errors as ValueError
+        reason = _one_line(err) or type(err).__name__
+        raise ModelError(f"{path}: malformed MJCF: {reason}") from None
+    return model, spec.to_xml()
+
+
+@dataclasses.dataclass(frozen=True)
+class Shadows:
+    """Each lamp's visibility over the floor, in the plane of the light sensors.
+
+    Cast once per model with MuJoCo's ray casts, from each lamp's light to every point of a
+    square grid, against the walls and lamps (the robot never shades itself); the light
+    proxy interpolates between grid points. 1 where the lamp is in view, 0 in its shadow.
     """
 
-    qpos: np.ndarray
-    qvel: np.ndarray
-    ctrl: np.ndarray
-    sensordata: np.ndarray
-    site_xpos: np.ndarray
-    site_xmat: np.ndarray
-    light_xpos: np.ndarray
-    warnings: np.ndarray
-    """(mjNWARNING,) MuJoCo's warning counters (dm_control's invalid-state check)."""
+    visible: np.ndarray
+    """(L, nx, ny) visibility of each lamp at each grid point."""
+    origin: tuple[float, float]
+    """World x, y (m) of grid point (0, 0)."""
+    spacing: float
+    """Distance (m) between grid points (`light_shadow_grid` in the MJCF)."""
+    height: float
+    """Height (m) of the plane: the light sensors' height at rest."""
 
 
-def state_views(data: mj.MjData) -> StateViews:
-    """The views of one `mjData`; they stay valid as long as it lives."""
-    return StateViews(
-        qpos=data.qpos,
-        qvel=data.qvel,
-        ctrl=data.ctrl,
-        sensordata=data.sensordata,
-        site_xpos=data.site_xpos,
-        site_xmat=data.site_xmat,
-        light_xpos=data.light_xpos,
-        warnings=data.warning.number,
-    )
+@dataclasses.dataclass(frozen=True, eq=False)
+class Arena:
+    """A compiled arena and its static facts, shared by every robot that lives in it."""
 
-
-class KheperaPhysics(mujoco.Physics):
-    """The arena's physics with named accessors for the robot and the lamps."""
-
-    _layout: Layout | None = None
-    source: str = "arena.xml"
-    views: StateViews
-    mj_model: mj.MjModel
-    """The raw MuJoCo model and data (`model.ptr`, `data.ptr`), without two wrappers."""
-    mj_data: mj.MjData
-
-    def _reload_from_data(self, data) -> None:
-        """dm_control's hook for a new `mjData` (construction, reload): remake the views."""
-        super()._reload_from_data(data)
-        self.mj_model, self.mj_data = self.model.ptr, self.data.ptr
-        self.views = state_views(self.mj_data)
+    source: str
+    model: mj.MjModel
+    """The instrumented model: every sensor on."""
+    xml: str
+    """The instrumented model as one flattened MJCF (what a run folder keeps)."""
+    layout: Layout
+    scene: mj.MjData
+    """A data at the home pose, for rays against the walls and lamps (static geoms)."""
+    shadows: Shadows
 
     @property
-    def layout(self) -> Layout:
-        if self._layout is None:
-            self._layout = build_layout(self.model.ptr, self.source)
-        return self._layout
+    def n_lamps(self) -> int:
+        return self.layout.n_lamps
 
     def numeric(self, name: str) -> np.ndarray:
         """A `<custom><numeric>` field of the MJCF, as a float array."""
-        return np.array(self.model.ptr.numeric(name).data, dtype=np.float64)
+        return np.array(self.model.numeric(name).data, dtype=np.float64)
 
-    def step(self, nstep: int = 1) -> None:
-        """Advance `nstep` physics steps, evaluating the sensors once, for the state read.
+    def scalar(self, name: str) -> float:
+        return float(self.numeric(name)[0])
 
-        dm_control's step (`legacy_step`) is mj_step2, then mj_step `nstep - 1` times, then
-        mj_step1, so that `data` is in sync with the new state; MuJoCo evaluates every
-        sensor inside each of those calls, but the task reads `sensordata` only after the
-        last one. Sensors never feed back into the dynamics, so the same calls run here with
-        the sensor stage switched off, except where a reading the task sees is made: the
-        acceleration-stage sensors (the bumper's touch) in the last mj_step2, and the
-        position and velocity ones (the rangefinders, joint speeds) in the final mj_step1.
-        The last mj_step is split into its two halves, mj_step1 + mj_step2, to allow that.
-        qpos, qvel, warmstarts and every reading stay bit for bit those of dm_control's
-        step (tests/test_determinism.py pins a rollout); the rangefinders, a third of
-        mj_step's cost, are cast once per control step instead of `nstep` times.
-        """
-        model, data = self.mj_model, self.mj_data
-        option = model.opt
-        if not self.legacy_step or option.integrator == _RK4 or nstep < 2:
-            super().step(nstep)  # dm_control's own stepping for the cases not handled here
-            return
-        flags = option.disableflags
-        warnings = self.views.warnings
-        before = warnings.tolist()
-        try:
-            option.disableflags = flags | _SENSOR_STAGE
-            mj.mj_step2(model, data)
-            if nstep > 2:
-                mj.mj_step(model, data, nstep - 2)
-            mj.mj_step1(model, data)
-        finally:
-            option.disableflags = flags
-        mj.mj_step2(model, data)
-        mj.mj_step1(model, data)
-        if warnings.tolist() != before:  # rare: let dm_control judge, as its step would
-            self._check_new_warnings(before)
+    @property
+    def control_range(self) -> tuple[np.ndarray, np.ndarray]:
+        """(2,) low and (2,) high limits of the wheel commands (Khepera units)."""
+        low, high = self.model.actuator_ctrlrange[:2].T
+        return low.copy(), high.copy()
 
-    def set_control(self, control: np.ndarray) -> None:
-        """dm_control's `set_control` (copy into `ctrl`), through the cached view."""
-        np.copyto(self.views.ctrl, control)
-
-    def _check_new_warnings(self, before: list[int]) -> None:
-        """dm_control's invalid-state check (`check_invalid_state`) over a step already made.
-
-        Comparing two lists costs a fraction of that check's numpy calls, so `step` does it
-        and comes here only when a warning count moved: the counts from before the step are
-        put back for the check's entry and the current ones restored inside it, so it
-        raises (or logs) exactly as around dm_control's own step.
-        """
-        warnings = self.views.warnings
-        after = warnings.copy()
-        warnings[:] = before
-        with self.check_invalid_state():
-            warnings[:] = after
-
-    # The robot -----------------------------------------------------------------
-
-    def ir_ranges(self) -> np.ndarray:
-        """(8, 3) rangefinder distances in metres, -1 where a ray hits nothing."""
-        return self.views.sensordata[self.layout.ir_adr]
-
-    def bumper_force(self) -> float:
-        """Total contact normal force on the chassis rim (N)."""
-        return self.views.sensordata.item(self.layout.bumper_adr)
-
-    def wheel_speeds(self) -> np.ndarray:
-        """(2,) measured wheel speeds, left and right, in Khepera units (8 mm/s)."""
-        lay = self.layout
-        return self.views.qvel[lay.wheel_qvel] * lay.wheel_gear
-
-    def wheel_commands(self) -> np.ndarray:
-        """(2,) the wheel commands in force, in Khepera units."""
-        return self.data.ctrl[:2].copy()
-
+    @property
     def full_speed(self) -> float:
         """The largest wheel command the actuators accept (Khepera units)."""
         return float(np.min(np.abs(self.model.actuator_ctrlrange[:2])))
 
-    def pose(self) -> np.ndarray:
-        """(3,) x, y (m) and heading (rad) of the robot in the world."""
-        return np.array(self.pose_floats())
-
-    def pose_floats(self) -> tuple[float, float, float]:
-        """`pose()` as Python floats, for callers that want the numbers, not an array."""
-        adr = self.layout.root_qpos
-        x, y, _, w, _, _, z = self.views.qpos[adr : adr + 7].tolist()
-        return x, y, float(2.0 * np.arctan2(z, w))
-
-    def position(self) -> np.ndarray:
-        """(2,) x, y (m) of the robot in the world: `pose()` without the heading."""
-        adr = self.layout.root_qpos
-        return self.views.qpos[adr : adr + 2].copy()
-
-    def height(self) -> float:
-        """Height of the robot's frame above the floor (m); one wheel radius at rest."""
-        return float(self.data.qpos[self.layout.root_qpos + 2])
-
-    def sensor_frames(self) -> tuple[np.ndarray, np.ndarray]:
-        """World positions (8, 3) and unit axes (8, 3) of the eight sensors."""
-        lay, views = self.layout, self.views
-        # Each site's z axis is the third column of its row-major 3 x 3 world rotation. Keep
-        # the layout: `site_xmat[sites][:, [2, 5, 8]]` makes a column-major (8, 3) array, and
-        # a reduction over it (the light proxy's einsum) sums in an order that depends on
-        # that layout, so a C-ordered copy of the same numbers changes the last bit of the
-        # light readings. `take` of the (3, 8) flat indices, transposed, is that very array
-        # (same numbers, same strides) in one call instead of two fancy indexings.
-        axes = views.site_xmat.take(lay.sensor_axis_index).T
-        return views.site_xpos.take(lay.sensor_site, axis=0), axes
-
-    def sensor_angles(self) -> np.ndarray:
-        """(8,) heading of each sensor's axis in the robot frame (rad, 0 = forward)."""
-        _, axes = self.sensor_frames()
-        local = axes @ self.data.xmat[self.layout.robot_body].reshape(3, 3)
-        return np.arctan2(local[:, 1], local[:, 0])
-
-    def rear_sensors(self) -> np.ndarray:
-        """Indices of the sensors that face more backwards than sideways (they eat)."""
-        _, axes = self.sensor_frames()
-        body = self.data.xmat[self.layout.robot_body].reshape(3, 3)
-        local = axes @ body
-        return np.flatnonzero(local[:, 0] < -np.abs(local[:, 1]))
-
-    def place_robot(self, x: float, y: float, heading: float) -> None:
-        """Put the robot at rest at a pose on the floor and recompute derived quantities."""
-        lay = self.layout
-        adr = lay.root_qpos
-        self.data.qpos[adr : adr + 2] = x, y
-        self.data.qpos[adr + 2] = self.model.body_pos[lay.robot_body, 2]
-        self.data.qpos[adr + 3 : adr + 7] = np.cos(heading / 2), 0.0, 0.0, np.sin(heading / 2)
-        self.data.qvel[:] = 0.0
-        self.data.ctrl[:] = 0.0
-        self.forward()
-
-    def touching(self) -> np.ndarray:
-        """Sorted ids of the walls and lamps the robot's body touches now."""
-        lay = self.layout
-        data = self.mj_data
-        if data.ncon == 0:
-            return np.empty(0, dtype=np.int64)
-        geom = data.contact.geom  # (ncon, 2): the bindings give the active contacts only
-        chassis = lay.chassis_geom
-        # A handful of contacts, usually only wheels and casters on the floor: Python ints
-        # cost less than the numpy masks and fancy indexing of so few.
-        partners = {b if a == chassis else a for a, b in geom.tolist() if chassis in (a, b)}
-        if not partners:
-            return np.empty(0, dtype=geom.dtype)
-        return np.array(sorted(g for g in partners if lay.is_obstacle[g]), dtype=geom.dtype)
-
-    def clearance(self, point: np.ndarray, directions: np.ndarray) -> np.ndarray:
-        """Distance from a point to the nearest wall or lamp along each direction (-1: none)."""
-        group = np.zeros(6, dtype=np.uint8)
-        group[list(OCCLUDER_GROUPS)] = 1
-        n = len(directions)
-        geomid = np.zeros(n, dtype=np.int32)
-        dist = np.zeros(n)
-        mj.mj_multiRay(
-            self.model.ptr, self.data.ptr, point, directions.ravel(), group, 1, -1,
-            geomid, dist, None, n, mj.mjMAXVAL,
-        )  # fmt: skip
-        dist[geomid < 0] = -1.0
-        return dist
-
-    # The lamps -----------------------------------------------------------------
-
-    def lamp_positions(self) -> np.ndarray:
-        """(L, 3) world positions of the lamps' lights."""
-        return self.views.light_xpos.take(self.layout.lamp_lights, axis=0)
-
-    def lamp_intensity(self) -> np.ndarray:
-        """(L,) intensity of each lamp's light (mean of its diffuse colour)."""
-        return self.model.light_diffuse[self.layout.lamp_lights].mean(axis=1)
-
-    def lamp_attenuation(self) -> np.ndarray:
-        """(L, 3) constant, linear and quadratic attenuation of each lamp's light."""
-        return self.model.light_attenuation[self.layout.lamp_lights]
-
+    @property
     def floor_half_size(self) -> float:
         """Half the side of the floor plane: random poses are drawn inside it."""
         return float(self.model.geom_size[self.layout.floor_geom, 0])
 
+    @property
+    def home(self) -> np.ndarray:
+        """qpos of the `home` keyframe: the robot at rest at the origin."""
+        return self.model.key_qpos[self.layout.home_key].copy()
 
-def load_physics(path: str | Path | None = None) -> KheperaPhysics:
-    """Compile an arena MJCF (default: the bundled one) and check it has every part."""
+    @property
+    def rest_height(self) -> float:
+        """Height (m) of the robot's frame at rest."""
+        return float(self.home[self.layout.root_qpos + 2])
+
+    def lamp_positions(self) -> np.ndarray:
+        """(L, 3) world positions of the lamps' lights."""
+        return self.scene.light_xpos[self.layout.lamp_lights].copy()
+
+    def lamp_intensity(self) -> np.ndarray:
+        """(L,) intensity of each lamp's light (mean of its diffuse colour)."""
+        return self.model.light_diffuse[self.layout.lamp_lights].mean(axis=1).astype(np.float64)
+
+    def lamp_attenuation(self) -> np.ndarray:
+        """(L, 3) constant, linear and quadratic attenuation of each lamp's light."""
+        return self.model.light_attenuation[self.layout.lamp_lights].astype(np.float64)
+
+    def lamp_radius(self, lamp: int) -> float:
+        return float(self.model.geom_size[self.layout.lamp_geoms[lamp], 0])
+
+    def clearance(self, point: np.ndarray, directions: np.ndarray) -> np.ndarray:
+        """Distance from a point to the nearest wall or lamp along each direction (-1: none)."""
+        n = len(directions)
+        geomid = np.zeros(n, dtype=np.int32)
+        dist = np.zeros(n)
+        mj.mj_multiRay(
+            self.model, self.scene, np.asarray(point, dtype=np.float64),
+            np.ascontiguousarray(directions, dtype=np.float64).ravel(), occluder_mask(), True,
+            -1, geomid, dist, None, n, mj.mjMAXVAL,
+        )  # fmt: skip
+        dist[geomid < 0] = -1.0
+        return dist
+
+    def sha256(self) -> str:
+        """SHA-256 of the compiled model (MJB bytes), to tie a rollout to its exact world."""
+        buffer = np.zeros(mj.mj_sizeModel(self.model), dtype=np.uint8)
+        mj.mj_saveModel(self.model, None, buffer)
+        return hashlib.sha256(buffer.tobytes()).hexdigest()
+
+
+def occluder_mask() -> np.ndarray:
+    """The geomgroup mask of MuJoCo's ray functions for `OCCLUDER_GROUPS`."""
+    mask = np.zeros(mj.mjNGROUP, dtype=np.uint8)
+    mask[list(OCCLUDER_GROUPS)] = 1
+    return mask
+
+
+def cast_shadows(model: mj.MjModel, scene: mj.MjData, layout: Layout) -> Shadows:
+    """Cast each lamp's shadows onto a grid over the floor (see `Shadows`).
+
+    The rays start at the lamp's light, skip the lamp's own body and end at the grid point:
+    the point sees the lamp unless a wall or another lamp is hit first. One mj_multiRay per
+    lamp casts them all.
+    """
+    spacing = float(model.numeric("light_shadow_grid").data[0])
+    mj.mj_forward(model, scene)
+    sites = [model.sensor_objid[mj.mj_name2id(model, mj.mjtObj.mjOBJ_SENSOR, f"light{i}_pos")]
+             for i in range(N_IR)]  # fmt: skip
+    height = float(np.mean(scene.site_xpos[sites, 2]))
+    half = float(model.geom_size[layout.floor_geom, 0])
+    n = int(np.ceil(2.0 * half / spacing)) + 1
+    axis = -half + spacing * np.arange(n)
+    x, y = np.meshgrid(axis, axis, indexing="ij")
+    points = np.stack([x.ravel(), y.ravel(), np.full(x.size, height)], axis=1)
+    visible = np.zeros((layout.n_lamps, n * n))
+    mask = occluder_mask()
+    for lamp, (light, body) in enumerate(zip(layout.lamp_lights, layout.lamp_bodies, strict=True)):
+        source = scene.light_xpos[light].copy()
+        offset = points - source
+        distance = np.sqrt(np.sum(offset * offset, axis=1))
+        directions = offset / np.maximum(distance, 1e-12)[:, None]
+        geomid = np.zeros(len(points), dtype=np.int32)
+        hit = np.zeros(len(points))
+        mj.mj_multiRay(
+            model, scene, source, directions.ravel(), mask, True, int(body), geomid, hit, None,
+            len(points), mj.mjMAXVAL,
+        )  # fmt: skip
+        visible[lamp] = (geomid < 0) | (hit >= distance)
+    return Shadows(visible.reshape(layout.n_lamps, n, n), (-half, -half), spacing, height)
+
+
+def _check_numbers(model: mj.MjModel, source: str) -> None:
+    """Refuse a model whose numbers no simulation can run on."""
+    if not (np.isfinite(model.opt.timestep) and model.opt.timestep > 0.0):
+        raise ModelError(f"{source}: option timestep = {model.opt.timestep}: must be > 0 s")
+
+
+@functools.lru_cache(maxsize=8)
+def _load(path: str, mtime_ns: int, size: int) -> Arena:
+    model, xml = compile_arena(Path(path))
+    _check_numbers(model, path)
+    layout = build_layout(model, path)
+    scene = mj.MjData(model)
+    mj.mj_resetDataKeyframe(model, scene, layout.home_key)
+    shadows = cast_shadows(model, scene, layout)
+    return Arena(path, model, xml, layout, scene, shadows)
+
+
+def load_arena(path: str | Path | None = None) -> Arena:
+    """Compile an arena MJCF (default: the bundled one), checked; cached per file version."""
     path = Path(path) if path else ARENA_XML
     if not path.is_file():
         raise ModelError(f"{path}: file not found (pass the path of an arena MJCF file)")
-    try:
-        physics = KheperaPhysics.from_xml_path(str(path))
-    except Exception as err:  # mujoco reports XML and compile errors as ValueError
-        # One line, but all of it: the first line alone can lack the part or the line number.
-        reason = " ".join(line.strip() for line in str(err).splitlines() if line.strip())
-        raise ModelError(f"{path}: malformed MJCF: {reason or type(err).__name__}") from None
-    physics.source = str(path)
-    physics.layout  # noqa: B018 - resolve and validate now, not on first use
-    return physics
+    stat = path.stat()
+    return _load(str(path), stat.st_mtime_ns, stat.st_size)
 
 
-def model_hash(physics: mujoco.Physics) -> str:
-    """SHA-256 of the compiled model (MJB bytes), to tie a rollout to its exact world."""
-    import hashlib
+# --------------------------------------------------------------------------- placing a robot
 
-    size = mj.mj_sizeModel(physics.model.ptr)
-    buffer = np.zeros(size, dtype=np.uint8)
-    mj.mj_saveModel(physics.model.ptr, None, buffer)
-    return hashlib.sha256(buffer.tobytes()).hexdigest()
+
+def place(arena: Arena, data: mj.MjData, x: float, y: float, heading: float) -> None:
+    """Put one robot at rest at a pose: the home keyframe moved to (x, y), turned to heading."""
+    mj.mj_resetDataKeyframe(arena.model, data, arena.layout.home_key)
+    adr = arena.layout.root_qpos
+    data.qpos[adr : adr + 2] = x, y
+    data.qpos[adr + 3 : adr + 7] = np.cos(heading / 2.0), 0.0, 0.0, np.sin(heading / 2.0)
+    mj.mj_forward(arena.model, data)
+
+
+def bad_state(data: mj.MjData) -> str | None:
+    """The MuJoCo warning that reset this data's state, if one did (else None)."""
+    counts = data.warning.number
+    for warning in _BAD_STATE:
+        if counts[warning]:
+            return warning.name
+    return None
+
+
+# --------------------------------------------------------------------------- dm_control
+
+
+class KheperaPhysics(mujoco.Physics):
+    """dm_control's Physics of one robot in an arena, with the arena's named readings."""
+
+    arena: Arena
+
+    @classmethod
+    def of(cls, arena: Arena) -> KheperaPhysics:
+        physics = cls.from_model(mujoco.wrapper.MjModel(arena.model))
+        physics.arena = arena
+        return physics
+
+    @property
+    def rows(self) -> np.ndarray:
+        """(1, nsensordata) this robot's readings, as the batched rules take them."""
+        return self.data.ptr.sensordata[None]
+
+    def ir_ranges(self) -> np.ndarray:
+        """(8, 3) rangefinder distances in metres, -1 where a ray hits nothing."""
+        return self.arena.layout.ir_ranges(self.rows)[0]
+
+    def wheel_speeds(self) -> np.ndarray:
+        """(2,) measured wheel speeds, left and right, in Khepera units (8 mm/s)."""
+        return self.arena.layout.wheel_speeds(self.rows)[0]
+
+    def pose(self) -> np.ndarray:
+        """(3,) x, y (m) and heading (rad) of the robot in the world."""
+        layout = self.arena.layout
+        return np.append(layout.position(self.rows)[0, :2], layout.heading(self.rows)[0])
+
+    def sensor_frames(self) -> tuple[np.ndarray, np.ndarray]:
+        """World positions (8, 3) and unit axes (8, 3) of the eight sensors."""
+        positions, axes = self.arena.layout.sensor_frames(self.rows)
+        return positions[0], axes[0]
+
+    def place_robot(self, x: float, y: float, heading: float) -> None:
+        """Put the robot at rest at a pose on the floor."""
+        place(self.arena, self.data.ptr, x, y, heading)
+
+
+def load_physics(path: str | Path | None = None) -> KheperaPhysics:
+    """The dm_control Physics of one robot in an arena MJCF (default: the bundled one)."""
+    return KheperaPhysics.of(load_arena(path))

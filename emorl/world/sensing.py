@@ -1,176 +1,136 @@
-"""The Khepera's senses: IR proximity counts and ambient light counts.
+"""The Khepera's senses: IR proximity counts and ambient light counts, for B robots at once.
 
-Both read their tables and noise levels from the compiled MJCF (`<custom>`),
-so a user recalibrates a sensor by editing `assets/khepera.xml`. MuJoCo has no
-light sensor: light is an emitted-light proxy computed from the lamps' MJCF
-lights (cosine law, attenuation, occlusion by walls), or, for comparison, the
-Khepera Simulator's own formula.
+Both read their tables and noise levels from the compiled MJCF (`<custom>`), so a user
+recalibrates a sensor by editing `assets/khepera.xml`. MuJoCo has no light sensor: light is
+an emitted-light proxy computed from the lamps' MJCF lights (cosine law, attenuation, and
+the lamps' shadows cast by the walls), or, for comparison, the Khepera Simulator's own
+formula. Noise comes in as uniform numbers in [0, 1) drawn by the caller from each robot's
+own stream, so the models themselves are plain functions of their inputs.
 """
 
 from __future__ import annotations
 
-from typing import Literal
+from typing import Any, Literal
 
-import mujoco as mj
 import numpy as np
 
-from emorl.world.khepera import OCCLUDER_GROUPS, KheperaPhysics
+from emorl.arrays import bilinear, interp, namespace
+from emorl.world.khepera import Arena
 
 LightModelName = Literal["proxy", "khepera-simulator"]
+LIGHT_MODELS: tuple[str, ...] = LightModelName.__args__
 
 
-_UINT32_MAX = 0xFFFF_FFFF
+def symmetric(noise: Any, u: Any) -> Any:
+    """Uniform noise in [-noise, noise) from uniform numbers u in [0, 1)."""
+    return noise * (2.0 * u - 1.0)
 
 
-def randint(rng: np.random.RandomState, high: int, size: int) -> list[int]:
-    """`rng.randint(0, high, size)` as a list: the same numbers from the same draws.
-
-    `RandomState.randint` spends ~10 us a call on handling its arguments, for eight
-    numbers on every step. Its stream is frozen (NumPy's legacy guarantee): for a range
-    `0 .. high - 1` below 2**32 - 1 it draws 32-bit words of the MT19937 and keeps each
-    word masked to the range's bit width that falls in the range, rejecting the others.
-    This draws those words from the same bit generator (`random_raw` of an MT19937
-    gives exactly its 32-bit words), in order and never one too many, so the state
-    after it is the one `randint` leaves. Anything else goes to `randint` itself.
-    """
-    span = high - 1
-    bit_generator = getattr(rng, "_bit_generator", None)
-    if type(bit_generator) is not np.random.MT19937 or not 0 <= span < _UINT32_MAX:
-        return rng.randint(0, high, size).tolist()
-    if span == 0:
-        return [0] * size  # one value possible: randint draws nothing
-    mask = (1 << span.bit_length()) - 1
-    values: list[int] = []
-    while len(values) < size:
-        for word in bit_generator.random_raw(size - len(values)).tolist():
-            if (word := word & mask) <= span:
-                values.append(word)
-    return values
-
-
-def _clip(values: np.ndarray, low: float, high: float) -> np.ndarray:
-    """np.clip for readings on every step: the same numbers, without its wrapper's cost."""
-    return np.minimum(np.maximum(values, low), high)
+def light_level(counts: Any, dark: float, bright: float) -> Any:
+    """Light counts as a level: 0 in the dark .. 1 at the brightest (lower counts are brighter)."""
+    xp = namespace(counts)
+    return xp.clip((dark - counts) / (dark - bright), 0.0, 1.0)
 
 
 class InfraRed:
     """Rangefinder distances -> Khepera IR counts (0..1023, more = nearer)."""
 
-    def __init__(self, physics: KheperaPhysics):
-        self.distance = physics.numeric("ir_table_distance")
-        self.counts = physics.numeric("ir_table_counts")
-        self.weights = physics.numeric("ir_ray_weights")
-        self.noise = float(physics.numeric("ir_noise")[0])
-        self.floor = float(physics.numeric("ir_noise_floor")[0])
+    def __init__(self, arena: Arena):
+        self.distance = arena.numeric("ir_table_distance")
+        self.counts = arena.numeric("ir_table_counts")
+        self.weights = arena.numeric("ir_ray_weights")
+        self.noise = arena.scalar("ir_noise")
+        self.floor = arena.scalar("ir_noise_floor")
+        """Readings below floor + 1 count are replaced by uniform noise 0 .. floor."""
         self.max_counts = float(self.counts.max())
-        self._floor_high = int(self.floor) + 1
-        """Floor noise is drawn from 0 .. floor counts."""
         self.range = float(self.distance[-1])
 
-    def clean(self, ranges: np.ndarray) -> np.ndarray:
-        """Noise-free counts of each sensor from its (8, rays) ray distances."""
-        ranges = np.where(ranges < 0.0, self.range, ranges)  # a Python float: cheaper
-        per_ray = np.interp(ranges, self.distance, self.counts)
-        return per_ray @ self.weights
+    def clean(self, ranges: Any) -> Any:
+        """(B, 8) noise-free counts of each sensor from its (B, 8, rays) ray distances."""
+        xp = namespace(ranges)
+        ranges = xp.where(ranges < 0.0, self.range, ranges)  # no hit: out of range
+        return xp.sum(interp(ranges, self.distance, self.counts) * self.weights, axis=-1)
 
-    def read(self, ranges: np.ndarray, rng: np.random.RandomState) -> np.ndarray:
-        """Counts as the robot reads them: +-noise, and floor noise near zero."""
-        counts = self.clean(ranges) * (1.0 + rng.uniform(-self.noise, self.noise, len(ranges)))
-        low = counts < self.floor + 1.0
-        floor_noise = randint(rng, self._floor_high, len(ranges))
-        counts = np.where(low, floor_noise, np.rint(counts))
-        return _clip(counts, 0.0, self.max_counts)
+    def read(self, ranges: Any, u_gain: Any, u_floor: Any) -> Any:
+        """Counts as the robot reads them: +-noise, and uniform floor noise near zero."""
+        xp = namespace(ranges)
+        counts = self.clean(ranges) * (1.0 + symmetric(self.noise, u_gain))
+        floor_noise = xp.floor(u_floor * (self.floor + 1.0))
+        counts = xp.where(counts < self.floor + 1.0, floor_noise, xp.round(counts))
+        return xp.clip(counts, 0.0, self.max_counts)
 
 
 class Light:
     """Ambient light counts of the eight sensors (about 500 dark .. 50 brightest).
 
-    `irradiance()` gives each lamp's contribution to each sensor, so the task can
-    tell which lamp lights the rear sensors (eating needs the back to that lamp).
+    `contributions()` gives each lamp's share of each sensor's signal, so the task can tell
+    which lamp lights the rear sensors (eating needs the back to that lamp).
     """
 
-    def __init__(self, physics: KheperaPhysics, mode: LightModelName = "proxy"):
-        if mode not in ("proxy", "khepera-simulator"):
-            raise ValueError(f"light model {mode!r} unknown; use 'proxy' or 'khepera-simulator'")
+    def __init__(self, arena: Arena, mode: LightModelName = "proxy"):
+        if mode not in LIGHT_MODELS:
+            raise ValueError(f"light model {mode!r} unknown; use one of {', '.join(LIGHT_MODELS)}")
         self.mode = mode
-        self.physics = physics
-        self.table_irradiance = physics.numeric("light_table_irradiance")
-        self.table_counts = physics.numeric("light_table_counts")
-        self.noise = float(physics.numeric("light_noise")[0])
-        sim = physics.numeric("light_simulator")
-        self.sim_range, half_angle, self.sim_factor, self.sim_depth = sim[:4]
-        self.sim_cos_limit = np.cos(np.radians(half_angle))
-        self.dark, self.bright = float(sim[4]), float(sim[5])
+        self.table_irradiance = arena.numeric("light_table_irradiance")
+        self.table_counts = arena.numeric("light_table_counts")
+        self.noise = arena.scalar("light_noise")
+        sim = arena.numeric("light_simulator")
+        self.sim_range, half_angle, self.sim_factor, self.sim_depth = (float(v) for v in sim[:4])
+        self.sim_cos_limit = float(np.cos(np.radians(half_angle)))
         if mode == "proxy":
-            self.dark = float(self.table_counts[0])
-            self.bright = float(self.table_counts[-1])
-        self._group = np.zeros(mj.mjNGROUP, dtype=np.uint8)
-        self._group[list(OCCLUDER_GROUPS)] = 1
-        self._geomid = np.zeros(1, dtype=np.int32)
-        self.n_lamps = len(physics.layout.lamp_geoms)
-        self.lamp_geoms = physics.layout.lamp_geoms.tolist()
-        self.intensity = physics.lamp_intensity()
-        self.attenuation = physics.lamp_attenuation()
-        self.n_sensors = len(physics.layout.sensor_site)
-        # Each lamp's intensity and attenuation terms as Python floats (the float32 MJCF
-        # values, exactly): the proxy computes a lamp's irradiance only where it is seen.
-        self._lamp_terms = [
-            (float(i), *map(float, a))
-            for i, a in zip(self.intensity.tolist(), self.attenuation.tolist(), strict=True)
-        ]
+            self.dark, self.bright = float(self.table_counts[0]), float(self.table_counts[-1])
+        else:
+            self.dark, self.bright = float(sim[4]), float(sim[5])
+        self.lamps = arena.lamp_positions()
+        self.intensity = arena.lamp_intensity()
+        self.attenuation = arena.lamp_attenuation()
+        self.shadows = arena.shadows
 
-    def contributions(self, lit: np.ndarray) -> np.ndarray:
-        """(L, 8) each lit lamp's share of each sensor's signal, before the table.
+    def contributions(self, positions: Any, axes: Any, lit: Any) -> Any:
+        """(B, L, 8) each lit lamp's share of each sensor's signal, before the table.
 
-        In proxy mode this is irradiance; in khepera-simulator mode it is the
-        count drop the Khepera Simulator's formula subtracts from `dark`. All
-        lamps and sensors are computed at once; in proxy mode one `mj_ray` per
-        lit lamp and sensor facing it then says whether a wall or another lamp
-        is in the way.
+        positions, axes: (B, 8, 3) the sensors' world frames; lit: (B, L). In proxy mode
+        this is irradiance, intensity * cos(angle) * visibility / attenuation; in
+        khepera-simulator mode, the count drop the Khepera Simulator subtracts from dark.
         """
-        p = self.physics
-        positions, axes = p.sensor_frames()
-        offset = p.lamp_positions()[:, None, :] - positions  # (L, 8, 3) sensor -> lamp
-        distance = np.sqrt(np.add.reduce(offset * offset, axis=2))  # np.linalg.norm's own sum
-        direction = offset / distance[:, :, None]
-        cosine = np.einsum("sj,lsj->ls", axes, direction)
+        xp = namespace(positions)
+        offset = xp.asarray(self.lamps)[None, :, None, :] - positions[:, None, :, :]
+        distance = xp.sqrt(xp.sum(offset * offset, axis=-1))  # (B, L, 8)
+        cosine = xp.sum(axes[:, None, :, :] * offset, axis=-1) / distance
+        lit = lit[:, :, None]
         if self.mode == "khepera-simulator":
-            seen = lit[:, None] & (distance < self.sim_range) & (cosine > self.sim_cos_limit)
-            theta = np.arccos(np.clip(cosine, -1.0, 1.0))
-            drop = np.cos(self.sim_factor * theta) * (self.sim_range - distance)
-            return np.where(seen, drop / self.sim_range * self.sim_depth, 0.0)
-        # The irradiance of a lamp seen by a sensor, intensity * cosine / attenuation, one
-        # entry at a time in Python floats: the same correctly rounded operations, in the
-        # same order, as on whole arrays, for the dozen entries a step needs.
-        out = np.zeros((self.n_lamps, self.n_sensors))
-        model, data, group, geomid = p.mj_model, p.mj_data, self._group, self._geomid
-        rows = zip(lit.tolist(), cosine.tolist(), distance.tolist(), self._lamp_terms, strict=True)
-        for lamp, (is_lit, cosines, distances, terms) in enumerate(rows):
-            if not is_lit:
-                continue
-            intensity, a0, a1, a2 = terms
-            geom, directions = self.lamp_geoms[lamp], direction[lamp]
-            for s, c in enumerate(cosines):
-                if not c > 0.0:  # the sensor faces away from the lamp (or NaN)
-                    continue
-                # Visible when the first wall or lamp along the ray is the lamp itself.
-                mj.mj_ray(model, data, positions[s], directions[s], group, 1, -1, geomid)
-                if geomid.item() == geom:
-                    d = distances[s]
-                    out[lamp, s] = intensity * c / (a0 + (a1 + a2 * d) * d)
-        return out
+            seen = lit & (distance < self.sim_range) & (cosine > self.sim_cos_limit)
+            theta = xp.acos(xp.clip(cosine, -1.0, 1.0))
+            drop = xp.cos(self.sim_factor * theta) * (self.sim_range - distance)
+            return xp.where(seen, drop / self.sim_range * self.sim_depth, 0.0)
+        shadows = self.shadows
+        visible = bilinear(
+            xp.asarray(shadows.visible), shadows.origin, shadows.spacing,
+            positions[..., 0], positions[..., 1],
+        )  # fmt: skip
+        visible = xp.permute_dims(visible, (1, 0, 2))  # (L, B, 8) -> (B, L, 8)
+        a0, a1, a2 = (xp.asarray(self.attenuation[:, k])[:, None] for k in range(3))
+        irradiance = (
+            xp.asarray(self.intensity)[:, None]
+            * xp.clip(cosine, 0.0, None)
+            * visible
+            / (a0 + (a1 + a2 * distance) * distance)
+        )
+        return xp.where(lit, irradiance, 0.0)
 
-    def counts(self, signal: np.ndarray) -> np.ndarray:
-        """Noise-free counts from a summed signal (per sensor)."""
+    def counts(self, signal: Any) -> Any:
+        """Noise-free counts from a signal summed over lamps (per sensor)."""
+        xp = namespace(signal)
         if self.mode == "khepera-simulator":
-            return np.maximum(self.dark - signal, self.bright)
-        return np.interp(signal, self.table_irradiance, self.table_counts)
+            return xp.clip(self.dark - signal, self.bright, None)
+        return interp(signal, self.table_irradiance, self.table_counts)
 
-    def level(self, counts: np.ndarray) -> np.ndarray:
-        """Counts normalised to 0 (dark) .. 1 (brightest)."""
-        return np.clip((self.dark - counts) / (self.dark - self.bright), 0.0, 1.0)
+    def level(self, counts: Any) -> Any:
+        """Counts as levels, 0 dark .. 1 brightest."""
+        return light_level(counts, self.dark, self.bright)
 
-    def read(self, signal: np.ndarray, rng: np.random.RandomState) -> np.ndarray:
+    def read(self, signal: Any, u_gain: Any) -> Any:
         """Counts as the robot reads them, with multiplicative noise."""
-        noisy = self.counts(signal) * (1.0 + rng.uniform(-self.noise, self.noise, len(signal)))
-        return _clip(np.rint(noisy), self.bright, self.dark)
+        xp = namespace(signal)
+        noisy = self.counts(signal) * (1.0 + symmetric(self.noise, u_gain))
+        return xp.clip(xp.round(noisy), self.bright, self.dark)

@@ -1,28 +1,40 @@
-"""The foraging task of Gadanho and Hallam as a dm_control task.
+"""The foraging task of Gadanho and Hallam, for B robots at once, and as a dm_control task.
 
-The robot lives on energy it takes from food lamps: bump a lit lamp to open a
-short release window (with an odour), then turn its back to the lamp and eat
-through the rear light sensors. Lamps empty, go dark and relight after a while,
-so no single lamp can keep the robot alive. Starving is counted as a death,
-after which the robot is put back at full energy at a random free pose: the
-task never ends, and learning never stops.
+The robot lives on energy it takes from food lamps: bump a lit lamp to open a short release
+window (with an odour), then turn its back to the lamp and eat through the rear light
+sensors. Lamps empty, go dark and relight after a while, so no single lamp can keep the
+robot alive. Starving is counted as a death, after which the robot is put back at full
+energy at a random free pose: the task never ends, and learning never stops.
 
-All rates are per simulated second; the world's numbers live in the MJCF and
-the food rules in `TaskConfig`.
+`Foraging` holds the rules and the state of B robots, each an independent trial with its
+own lamps, energy and random stream; it reads the robots' sensors from a `World` (the
+batched `Robots`, or the one robot of a dm_control physics). `make_environment` wraps it,
+for one robot, as a dm_control environment: the same rules, through dm_control's step.
+
+All rates are per simulated second; the world's numbers live in the MJCF and the food
+rules in `TaskConfig`.
 """
 
 from __future__ import annotations
 
 import dataclasses
 import math
+from collections.abc import Sequence
 from pathlib import Path
+from typing import Any, Protocol
 
 import numpy as np
 from dm_control.rl import control
 from dm_env import specs
 
-from emorl.world.khepera import KheperaPhysics, load_physics
-from emorl.world.sensing import InfraRed, Light, LightModelName
+from emorl.arrays import NUMPY, Random, per_robot, seed_streams, shared
+from emorl.world.khepera import Arena, KheperaPhysics, load_arena
+from emorl.world.sensing import LIGHT_MODELS, InfraRed, Light, LightModelName
+
+SPAWN_ATTEMPTS = 10_000
+"""Random poses tried before an arena is declared too full for the robot."""
+NOISE_DRAWS = 24
+"""Uniform numbers per robot per control step: IR gain noise and floor noise, light noise."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -34,7 +46,7 @@ class TaskConfig:
     control_timestep: float = 0.02
     """Seconds between controller actions (the physics substeps in between)."""
     light_model: LightModelName = "proxy"
-    """'proxy' (cosine law, attenuation, occlusion) or 'khepera-simulator' (its formula)."""
+    """'proxy' (cosine law, attenuation, shadows) or 'khepera-simulator' (its formula)."""
     drain_idle: float = 0.001
     """Energy spent per second standing still: 1000 s from full to empty. SPEC's 0.004
     starved even the hand-written arbiter (4 deaths in 10 min while it emptied every lamp
@@ -66,15 +78,34 @@ class TaskConfig:
                 raise ValueError(f"task.{field.name} = {value!r}: must be a finite number >= 0")
         if self.control_timestep <= 0.0:
             raise ValueError("task.control_timestep must be > 0 (seconds per control step)")
-        if self.light_model not in ("proxy", "khepera-simulator"):
+        if self.light_model not in LIGHT_MODELS:
             raise ValueError(
-                f"task.light_model = {self.light_model!r}: use 'proxy' or 'khepera-simulator'"
+                f"task.light_model = {self.light_model!r}: use one of {', '.join(LIGHT_MODELS)}"
             )
+
+    def substeps(self, timestep: float) -> int:
+        """Physics steps per control step, or a one-line error if it is not a whole number."""
+        n = self.control_timestep / timestep
+        if abs(n - round(n)) > 1e-9 or round(n) < 1:
+            raise ValueError(
+                f"task.control_timestep = {self.control_timestep}: must be a whole multiple of "
+                f"the MJCF timestep {timestep}"
+            )
+        return round(n)
+
+
+class World(Protocol):
+    """What the rules need of the physics: every robot's readings, and a way to move one."""
+
+    rows: np.ndarray
+    """(B, nsensordata) the readings of each robot."""
+
+    def place(self, robot: int, x: float, y: float, heading: float) -> None: ...
 
 
 @dataclasses.dataclass
-class FoodState:
-    """What the lamps hold and do, one entry per lamp."""
+class Food:
+    """What the lamps hold and do: (B, L), one row per robot, one column per lamp."""
 
     energy: np.ndarray
     lit: np.ndarray
@@ -86,258 +117,293 @@ class FoodState:
 
 @dataclasses.dataclass
 class Counters:
-    """Running totals since the start of the run."""
+    """Running totals of each robot since the start of the run: (B,) each."""
 
-    deaths: int = 0
-    collisions: int = 0
-    bumps: int = 0
-    eaten: float = 0.0
+    deaths: np.ndarray
+    collisions: np.ndarray
+    bumps: np.ndarray
+    eaten: np.ndarray
+
+    @classmethod
+    def zeros(cls, n: int) -> Counters:
+        z = np.zeros(n, dtype=np.int64)
+        return cls(z.copy(), z.copy(), z.copy(), np.zeros(n))
+
+    def copy(self) -> Counters:
+        return Counters(*(getattr(self, f.name).copy() for f in dataclasses.fields(self)))
 
 
-class Foraging(control.Task):
-    """Collect energy from food lamps; see the module docstring for the rules."""
+class Foraging:
+    """The food and energy rules of B robots; see the module docstring."""
 
-    def __init__(self, config: TaskConfig = TaskConfig(), random=None):
-        # Seeded like dm_control's suite tasks (a RandomState, or a seed for one), without
-        # importing dm_control.suite: its domains cost ~25 MB and 0.4 s at start-up.
-        if not isinstance(random, np.random.RandomState):
-            random = np.random.RandomState(random)
-        self._random = random
-        self.config = config
-        self._ir: InfraRed | None = None
-        self._light: Light | None = None
+    def __init__(
+        self, arena: Arena, configs: Sequence[TaskConfig], random: Random, xp: Any = NUMPY
+    ):
+        self.arena, self.configs, self.random, self.xp = arena, list(configs), random, xp
+        self.n = len(configs)
+        self.dt = float(shared(configs, "control_timestep"))
+        self.ir = InfraRed(arena)
+        self.light = Light(arena, shared(configs, "light_model"))
+        steps = lambda name: np.round(per_robot(configs, name) / self.dt).astype(np.int64)  # noqa: E731
+        self.window_steps, self.refill_steps = steps("release_window"), steps("refill_time")
+        """Clocks count whole control steps, so that 4 s and 60 s are exact at any dt."""
+        for name in ("drain_idle", "drain_speed", "eating_rate", "eating_threshold",
+                     "lamp_capacity", "odour_radius", "spawn_clearance"):  # fmt: skip
+            setattr(self, name, per_robot(configs, name))
+        angles = np.linspace(0.0, 2.0 * np.pi, shared(configs, "spawn_rays"), endpoint=False)
+        self._spawn_directions = np.stack([np.cos(angles), np.sin(angles), 0.0 * angles], 1)
+        self.full_speed = arena.full_speed
+        self._low, self._high = arena.control_range
+        layout = arena.layout
+        self.layout = layout
+        _, axes = layout.sensor_frames(arena.scene.sensordata[None])  # at home: heading 0
+        local = axes[0]
+        self.sensor_angles = np.arctan2(local[:, 1], local[:, 0])
+        """(8,) heading of each sensor's axis in the robot frame (rad, 0 = forward)."""
+        self.rear = np.flatnonzero(local[:, 0] < -np.abs(local[:, 1]))
+        """The sensors that face more backwards than sideways: they eat."""
+
+    # ---- state -----------------------------------------------------------------------
+
+    def reset(self, world: World) -> dict[str, Any]:
+        """Full lamps and energy, counters at zero, every robot at a random pose."""
+        xp, n, lamps = self.xp, self.n, self.arena.n_lamps
+        self.food = Food(
+            energy=xp.zeros((n, lamps)) + xp.asarray(self.lamp_capacity)[:, None],
+            lit=xp.ones((n, lamps), dtype=xp.bool),
+            window=xp.zeros((n, lamps), dtype=xp.int64),
+            refill=xp.zeros((n, lamps), dtype=xp.int64),
+        )
+        self.counters = Counters.zeros(n)
+        self.energy = xp.ones(n)
+        self.odometry = xp.zeros((n, 3))
+        """Dead reckoning from the wheel encoders, as the robot itself could do: x, y, yaw."""
+        self.command = xp.zeros((n, 2))
+        for robot in range(n):
+            self.spawn(world, robot)
+        self._touching = self.layout.touching(world.rows)
+        contributions = self._contributions(world.rows)
+        self.observation = self._sense(world.rows, contributions, xp.zeros(n, bool), xp.zeros(n))
+        """(B, ...) what each robot perceives now (the latest step's observations)."""
+        return self.observation
+
+    def spawn(self, world: World, robot: int) -> None:
+        """Put a robot at rest at a random pose clear of walls and lamps (on the host: the
+        ray casts are MuJoCo's)."""
+        arena, half = self.arena, self.arena.floor_half_size
+        rows = np.array([robot])
+        for _ in range(SPAWN_ATTEMPTS):
+            x, y = -half + 2.0 * half * self.random.uniform(2, rows)[0]
+            clearance = arena.clearance(np.array([x, y, arena.rest_height]), self._spawn_directions)
+            # Inside the arena every direction meets a wall; outside, some see nothing.
+            if np.all(clearance > self.spawn_clearance[robot]):
+                heading = np.pi * (2.0 * self.random.uniform(1, rows)[0, 0] - 1.0)
+                world.place(robot, float(x), float(y), float(heading))
+                return
+        raise ValueError(
+            f"no pose with {self.spawn_clearance[robot]} m free all round found in "
+            f"{arena.source} after {SPAWN_ATTEMPTS} tries: lower task.spawn_clearance"
+        )
+
+    # ---- one control step -------------------------------------------------------------
+
+    def clip(self, action: Any) -> Any:
+        """(B, 2) wheel commands clipped to the actuators' range; refuses non-finite ones."""
+        xp = self.xp
+        action = xp.reshape(xp.asarray(action, dtype=xp.float64), (self.n, -1))
+        if action.shape[1] != 2 or not xp.all(xp.isfinite(action)):
+            raise ValueError(f"action {action!r}: need two finite wheel commands (left, right)")
+        self.command = xp.clip(action, self._low, self._high)
+        return self.command
+
+    def after_step(self, world: World) -> dict[str, Any]:
+        """The rules after the physics moved: odometry, bumps, eating, energy, lamps, deaths."""
+        xp, rows = self.xp, world.rows
+        self._integrate_odometry(rows)
+        onsets = self._contact_onsets(rows)
+        contributions = self._contributions(rows)
+        eaten = self._eat(contributions)
+
+        usage = xp.sum(xp.abs(self.command), axis=1) / 2.0 / self.full_speed
+        drain = (self.drain_idle + self.drain_speed * usage) * self.dt
+        self.energy = xp.clip(self.energy + eaten - drain, 0.0, 1.0)
+
+        changed = self._tick_lamps()
+        dead = self.energy <= 0.0
+        if xp.any(dead):  # rare: a death refills the robot at a random pose
+            self.counters.deaths += xp.astype(dead, xp.int64)
+            self.energy = xp.where(dead, 1.0, self.energy)
+            for robot in np.flatnonzero(np.asarray(dead)):
+                self.spawn(world, int(robot))
+            self._touching = xp.where(dead[:, None], self.layout.touching(rows), self._touching)
+            changed = True
+        if changed:  # a robot moved or a lamp went dark or relit: the light changed
+            contributions = self._contributions(rows)
+        self.observation = self._sense(rows, contributions, xp.any(onsets, axis=1), eaten / self.dt)
+        return self.observation
+
+    def _contributions(self, rows: Any) -> Any:
+        positions, axes = self.layout.sensor_frames(rows)
+        return self.light.contributions(positions, axes, self.food.lit)
+
+    def _contact_onsets(self, rows: Any) -> Any:
+        """(B, G) walls and lamps touched now but not on the last step; a lit lamp bumped
+        opens its release window (if it still holds energy)."""
+        xp, food = self.xp, self.food
+        touching = self.layout.touching(rows)
+        onsets = touching & ~self._touching
+        self._touching = touching
+        self.counters.collisions += xp.sum(onsets, axis=1)
+        bumped = xp.take(onsets, self.layout.lamp_obstacles, axis=1) & food.lit
+        bumped = bumped & (food.energy > 0.0)
+        food.window = xp.where(bumped, self.window_steps[:, None], food.window)
+        self.counters.bumps += xp.sum(bumped, axis=1)
+        return onsets
+
+    def _eat(self, contributions: Any) -> Any:
+        """(B,) energy eaten this step, taken from the releasing lamps that light the rear."""
+        xp, food = self.xp, self.food
+        releasing = food.window > 0
+        if not xp.any(releasing):  # the common case; what follows would give exact zeros
+            return xp.zeros(self.n)
+        rear = self.light.level(self.light.counts(xp.take(contributions, self.rear, axis=2)))
+        rear_level = xp.max(rear, axis=2)  # (B, L): how brightly each lamp lights the rear
+        bright = releasing & (rear_level > self.eating_threshold[:, None])
+        rate = xp.where(bright, rear_level, 0.0) * self.eating_rate[:, None]
+        eaten = xp.minimum(rate * self.dt, food.energy)
+        total = xp.sum(eaten, axis=1)
+        room = 1.0 - self.energy  # never eat past full
+        some = total > 0.0
+        eaten = (
+            eaten * xp.where(some, xp.minimum(room / xp.where(some, total, 1.0), 1.0), 1.0)[:, None]
+        )
+        food.energy = food.energy - eaten
+        total = xp.sum(eaten, axis=1)
+        self.counters.eaten += total
+        return total
+
+    def _tick_lamps(self) -> bool:
+        """Advance the lamps' clocks one step; True when a lamp went dark or relit."""
+        xp, food = self.xp, self.food
+        food.window = xp.clip(food.window - 1, 0, None)
+        refilling = food.refill > 0
+        food.refill = xp.where(refilling, food.refill - 1, food.refill)
+        relit = refilling & (food.refill == 0)
+        food.energy = xp.where(relit, self.lamp_capacity[:, None], food.energy)
+        emptied = food.lit & (food.energy <= 0.0)
+        food.lit = (food.lit | relit) & ~emptied
+        food.window = xp.where(emptied, 0, food.window)
+        food.refill = xp.where(emptied, self.refill_steps[:, None], food.refill)
+        return bool(xp.any(relit) or xp.any(emptied))
+
+    def _integrate_odometry(self, rows: Any) -> None:
+        """Dead reckoning from the wheel encoders, as the robot itself could do."""
+        xp, layout = self.xp, self.layout
+        rim = layout.wheel_rates(rows) * layout.wheel_radius  # (B, 2) m/s
+        forward = (rim[:, 0] + rim[:, 1]) / 2.0
+        turn = (rim[:, 1] - rim[:, 0]) / layout.axle
+        heading = self.odometry[:, 2]
+        step = xp.stack([xp.cos(heading) * forward, xp.sin(heading) * forward, turn], axis=1)
+        self.odometry = self.odometry + step * self.dt
+
+    def _sense(self, rows: Any, contributions: Any, bump: Any, eating: Any) -> dict[str, Any]:
+        """Everything each robot can perceive after a step: (B, ...) arrays."""
+        xp, food, layout = self.xp, self.food, self.layout
+        signal = xp.sum(contributions, axis=1)
+        odour = xp.zeros(self.n)
+        if xp.any(food.window > 0):  # only a releasing lamp smells
+            offset = layout.position(rows)[:, None, :2] - xp.asarray(self.light.lamps)[None, :, :2]
+            distance = xp.sqrt(xp.sum(offset * offset, axis=-1))  # (B, L) on the floor
+            smell = 1.0 - distance / self.odour_radius[:, None]
+            odour = xp.clip(xp.max(xp.where(food.window > 0, smell, 0.0), axis=1), 0.0, None)
+        u = xp.asarray(self.random.uniform(NOISE_DRAWS))
+        return {
+            "ir": self.ir.read(layout.ir_ranges(rows), u[:, 0:8], u[:, 8:16]),
+            "light": self.light.read(signal, u[:, 16:24]),
+            "wheel_speeds": layout.wheel_speeds(rows),
+            "wheel_commands": self.command,
+            "energy": self.energy,
+            "eating": eating,
+            "odour": odour,
+            "bump": xp.astype(bump, xp.float64),
+            "contact_force": layout.bumper_force(rows),
+            "lamps_lit": xp.astype(food.lit, xp.float64),
+            "odometry": self.odometry,
+        }
+
+
+def world_random(seeds: Sequence[int]) -> Random:
+    """The world streams of the given trial seeds (sensor noise, random poses)."""
+    return Random([seed_streams(s)["world"] for s in seeds])
+
+
+# --------------------------------------------------------------------------- dm_control
+
+
+class ForagingTask(control.Task):
+    """One robot's foraging task as a dm_control task: the batched rules with B = 1."""
+
+    def __init__(self, config: TaskConfig = TaskConfig(), seed: int = 0):
+        self.config, self.seed = config, seed
 
     @property
-    def random(self) -> np.random.RandomState:
-        """The task's random state: sensor noise and random poses."""
-        return self._random
-
-    # dm_control hooks -----------------------------------------------------------
+    def random(self):
+        """dm_control asks a task for its random state; every draw here comes from the
+        trial's world stream (`Foraging.random`) instead."""
+        return None
 
     def initialize_episode(self, physics: KheperaPhysics) -> None:
-        cfg = self.config
-        self._ir = InfraRed(physics)
-        self._light = Light(physics, cfg.light_model)
-        self.dt = cfg.control_timestep
-        self.full_speed = physics.full_speed()
-        n = len(physics.layout.lamp_geoms)
-        self.food = FoodState(
-            energy=np.full(n, cfg.lamp_capacity),
-            lit=np.ones(n, dtype=bool),
-            window=np.zeros(n, dtype=np.int64),
-            refill=np.zeros(n, dtype=np.int64),
-        )
-        self.counters = Counters()
-        self.energy = 1.0
-        self.odometry = np.zeros(3)
-        self.command = np.zeros(2)
-        self._touching = np.empty(0, dtype=np.int64)
-        self._lamp_geoms = physics.layout.lamp_geoms
-        self._wheel_qvel = physics.layout.wheel_qvel.tolist()
-        self._ctrl_low, self._ctrl_high = physics.model.actuator_ctrlrange[:2].T.tolist()
-        self.place_at_random(physics)
-        self._rear = physics.rear_sensors()
-        self.sensor_angles = physics.sensor_angles()
-        """Heading of each sensor in the robot frame: the body facts a mind needs."""
-        self.ir_max = self._ir.max_counts
-        self.light_dark, self.light_bright = self._light.dark, self._light.bright
-        self._sense(physics, self._light.contributions(self.food.lit), bump=False, eating=0.0)
+        self.world = _SingleRobot(physics)
+        self.rules = Foraging(physics.arena, [self.config], world_random([self.seed]))
+        self.rules.reset(self.world)
 
     def action_spec(self, physics: KheperaPhysics) -> specs.BoundedArray:
-        low, high = physics.model.actuator_ctrlrange[:2].T
+        low, high = physics.arena.control_range
         return specs.BoundedArray((2,), np.float64, low, high, name="wheel_commands")
 
     def before_step(self, action, physics: KheperaPhysics) -> None:
-        action = np.asarray(action, dtype=np.float64).reshape(-1)
-        if action.shape != (2,) or not all(map(math.isfinite, action.tolist())):
-            raise ValueError(f"action {action!r}: need two finite wheel commands (left, right)")
-        # np.minimum(np.maximum(action, low), high) on two Python floats: for finite
-        # numbers (checked above) the same results, signed zeros included, for less than
-        # the cost of two ufunc calls.
-        (left, right), (low_left, low_right), (high_left, high_right) = (
-            action.tolist(),
-            self._ctrl_low,
-            self._ctrl_high,
-        )
-        left = left if left >= low_left else low_left
-        right = right if right >= low_right else low_right
-        left = left if left <= high_left else high_left
-        right = right if right <= high_right else high_right
-        self.command = np.array([left, right])
-        physics.set_control(self.command)
+        physics.set_control(self.rules.clip(action)[0])
 
     def after_step(self, physics: KheperaPhysics) -> None:
-        cfg, food, dt = self.config, self.food, self.dt
-        self._integrate_odometry(physics)
-        onsets = self._contact_onsets(physics)
-        contributions = self._light.contributions(food.lit)
-        eaten = self._eat(contributions)
-
-        left, right = self.command.tolist()
-        usage = (abs(left) + abs(right)) / 2.0 / self.full_speed  # mean |command| / full
-        drain = (cfg.drain_idle + cfg.drain_speed * usage) * dt
-        self.energy = float(min(1.0, max(0.0, self.energy + eaten - drain)))
-
-        changed = self._tick_lamps()
-        if self.energy <= 0.0:
-            self.counters.deaths += 1
-            self.energy = 1.0
-            self.place_at_random(physics)
-            self._touching = physics.touching()
-            changed = True
-        if changed:  # the robot moved or a lamp went dark or relit: the light changed
-            contributions = self._light.contributions(food.lit)
-        self._sense(physics, contributions, bump=len(onsets) > 0, eating=float(eaten) / dt)
+        self.rules.after_step(self.world)
 
     def get_observation(self, physics: KheperaPhysics) -> dict[str, np.ndarray]:
-        return self._observation
+        return {key: np.atleast_1d(value[0]) for key, value in self.rules.observation.items()}
 
     def get_reward(self, physics: KheperaPhysics) -> float:
         """Energy eaten this step: a plain reward for users of the bare task.
 
         emorl's learners take their reward from the mind (emotions or sensations).
         """
-        return self._observation["eating"][0] * self.dt
+        return float(self.rules.observation["eating"][0]) * self.rules.dt
 
     def get_termination(self, physics: KheperaPhysics):
         return None  # the task never ends: deaths are counted, not terminal
 
-    # The pieces ----------------------------------------------------------------
 
-    def _steps(self, seconds: float) -> int:
-        return int(round(seconds / self.dt))
+class _SingleRobot:
+    """The `World` of one dm_control physics."""
 
-    def _contact_onsets(self, physics: KheperaPhysics) -> np.ndarray:
-        """Walls and lamps touched now but not on the last step; a lit lamp bumped opens
-        its release window (if it still holds energy)."""
-        food = self.food
-        touching = physics.touching()
-        onsets = touching[:0]
-        # Most steps touch nothing, or what they touched on the last step: nothing starts.
-        if touching.size and touching.tolist() != self._touching.tolist():
-            onsets = np.setdiff1d(touching, self._touching, assume_unique=True)
-        self._touching = touching
-        self.counters.collisions += len(onsets)
-        if onsets.size:
-            bumped = np.isin(self._lamp_geoms, onsets) & food.lit & (food.energy > 0.0)
-            food.window[bumped] = self._steps(self.config.release_window)
-            self.counters.bumps += int(bumped.sum())
-        return onsets
+    def __init__(self, physics: KheperaPhysics):
+        self.physics = physics
 
-    def _eat(self, contributions: np.ndarray) -> float:
-        """Energy eaten this step, taken from the releasing lamps that light the rear."""
-        cfg, food = self.config, self.food
-        releasing = food.window > 0
-        if not np.count_nonzero(releasing):
-            return 0.0
-        rear = self._light.level(self._light.counts(contributions[:, self._rear]))
-        rear_level = rear.max(axis=1) if rear.size else np.zeros(len(food.lit))
-        rate = np.where(releasing & (rear_level > cfg.eating_threshold), rear_level, 0.0)
-        rate *= cfg.eating_rate
-        eaten = np.minimum(rate * self.dt, food.energy)
-        eaten *= min(1.0, (1.0 - self.energy) / eaten.sum()) if eaten.sum() > 0 else 1.0
-        food.energy -= eaten
-        self.counters.eaten += float(eaten.sum())
-        return eaten.sum()
+    @property
+    def rows(self) -> np.ndarray:
+        return self.physics.rows
 
-    def _tick_lamps(self) -> bool:
-        """Advance the lamps' clocks one step; True when a lamp went dark or relit.
-
-        Clocks count whole control steps so that 4 s and 60 s are exact at any dt.
-        """
-        cfg, food = self.config, self.food
-        if np.count_nonzero(food.window):
-            food.window = np.maximum(food.window - 1, 0)
-        relit = False
-        if np.count_nonzero(food.refill):
-            refilling = food.refill > 0
-            food.refill[refilling] -= 1
-            done = refilling & (food.refill == 0)
-            food.energy[done] = cfg.lamp_capacity
-            food.lit[done] = True
-            relit = bool(np.count_nonzero(done))
-        emptied = food.lit & (food.energy <= 0.0)
-        if not np.count_nonzero(emptied):
-            return relit
-        food.lit[emptied] = False
-        food.window[emptied] = 0
-        food.refill[emptied] = self._steps(cfg.refill_time)
-        return True
-
-    def _integrate_odometry(self, physics: KheperaPhysics) -> None:
-        """Dead reckoning from the wheel encoders, as the robot itself could do."""
-        lay = physics.layout
-        qvel = physics.views.qvel.tolist()
-        left, right = (qvel[i] * lay.wheel_radius for i in self._wheel_qvel)
-        forward, turn = (left + right) / 2.0, (right - left) / lay.axle
-        x, y, heading = self.odometry.tolist()
-        # np.cos and np.sin as before (libm's may round differently); the arithmetic on
-        # Python floats is the same float64 operations as on numpy scalars, and cheaper.
-        cos, sin, dt = float(np.cos(heading)), float(np.sin(heading)), self.dt
-        self.odometry = np.array(
-            [x + forward * cos * dt, y + forward * sin * dt, heading + turn * dt]
-        )
-
-    def _sense(
-        self, physics: KheperaPhysics, contributions: np.ndarray, bump: bool, eating: float
-    ) -> None:
-        """Everything the robot can perceive after a step."""
-        food = self.food
-        signal = contributions.sum(axis=0)
-        odour = 0.0  # no lamp releasing, no odour
-        if np.count_nonzero(food.window):
-            x, y = physics.position()
-            lamps = physics.lamp_positions()[:, :2]
-            distance = np.hypot(lamps[:, 0] - x, lamps[:, 1] - y)
-            smell = np.where(food.window > 0, 1.0 - distance / self.config.odour_radius, 0.0)
-            odour = max(0.0, float(smell.max(initial=0.0)))
-        self._observation = {
-            "ir": self._ir.read(physics.ir_ranges(), self.random),
-            "light": self._light.read(signal, self.random),
-            "wheel_speeds": physics.wheel_speeds(),
-            "wheel_commands": self.command.copy(),
-            "energy": np.array([self.energy]),
-            "eating": np.array([eating]),
-            "odour": np.array([odour]),
-            "bump": np.array([1.0 if bump else 0.0]),
-            "contact_force": np.array([physics.bumper_force()]),
-            "lamps_lit": food.lit.astype(np.float64),
-            "odometry": self.odometry.copy(),
-        }
-
-    def place_at_random(self, physics: KheperaPhysics) -> None:
-        """Put the robot at rest at a random pose clear of walls and lamps."""
-        cfg = self.config
-        half = physics.floor_half_size()
-        angles = np.linspace(0.0, 2.0 * np.pi, cfg.spawn_rays, endpoint=False)
-        directions = np.stack([np.cos(angles), np.sin(angles), np.zeros_like(angles)], axis=1)
-        height = physics.model.body_pos[physics.layout.robot_body, 2]
-        for _ in range(10_000):
-            x, y = self.random.uniform(-half, half, 2)
-            clearance = physics.clearance(np.array([x, y, height]), directions)
-            # Inside the arena every direction meets a wall; outside, some see nothing.
-            if np.all(clearance > cfg.spawn_clearance):
-                physics.place_robot(x, y, self.random.uniform(-np.pi, np.pi))
-                return
-        raise RuntimeError("no free pose found in the arena: check the walls in the MJCF")
+    def place(self, robot: int, x: float, y: float, heading: float) -> None:
+        self.physics.place_robot(x, y, heading)
 
 
-def make_environment(
-    config: TaskConfig = TaskConfig(), seed: int = 0, physics: KheperaPhysics | None = None
-) -> control.Environment:
-    """The foraging task as a dm_control environment that never ends."""
-    physics = physics or load_physics(Path(config.model) if config.model else None)
-    task = Foraging(config, random=np.random.RandomState(seed))
-    n_sub = config.control_timestep / physics.model.opt.timestep
-    if abs(n_sub - round(n_sub)) > 1e-9:
-        raise ValueError(
-            f"task.control_timestep = {config.control_timestep}: must be a whole multiple of "
-            f"the MJCF timestep {physics.model.opt.timestep}"
-        )
+def make_environment(config: TaskConfig = TaskConfig(), seed: int = 0) -> control.Environment:
+    """The foraging task of one robot as a dm_control environment that never ends."""
+    arena = load_arena(Path(config.model) if config.model else None)
+    physics = KheperaPhysics.of(arena)
+    config.substeps(arena.model.opt.timestep)  # refuse a control step the physics cannot make
     return control.Environment(
         physics,
-        task,
-        time_limit=float("inf"),
+        ForagingTask(config, seed),
+        time_limit=math.inf,
         control_timestep=config.control_timestep,
         n_sub_steps=None,
     )

@@ -1,0 +1,217 @@
+"""The array operations the batched rules need beyond the Python array API standard.
+
+The world's rules and the mind are written against the array API standard, so that the same
+code runs on numpy arrays (the C physics on the CPU) and on torch tensors (a GPU backend):
+`namespace(x)` gives the namespace of an array. The standard has no random numbers, no
+interpolation and no grid lookup; this module supplies them, and the helpers that turn the
+configs of a batch's trials into per-robot arrays.
+
+Every function here gives a robot a result that depends only on that robot's own inputs,
+never on how many robots share the batch or where it sits in it: that is what keeps a
+trial's rollout identical, bit for bit, alone and in any batch. Reductions in the rules are
+sums over a last, contiguous axis (`xp.sum(a * b, axis=-1)`), never matrix products: BLAS
+and einsum pick kernels by shape, so their rounding changes with the batch size.
+"""
+
+from __future__ import annotations
+
+import math
+import types
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+
+STREAMS = ("world", "mind", "learner")
+"""A trial's random streams, spawned in this order from one `numpy.random.SeedSequence`:
+the world's (sensor noise, random poses), the mind's (behaviour selection) and the
+learner's (initial weights, replay draws)."""
+
+_GOLDEN = np.uint64(0x9E37_79B9_7F4A_7C15)
+"""SplitMix64's Weyl increment (2**64 / golden ratio)."""
+_MIX1 = np.uint64(0xBF58_476D_1CE4_E5B9)
+_MIX2 = np.uint64(0x94D0_49BB_1331_11EB)
+_MANTISSA_SHIFT = np.uint64(11)
+"""A float64 takes 53 random bits: the top 53 of the 64."""
+_UNIT = 2.0**-53
+
+
+def _clip(x: Any, min: Any = None, max: Any = None) -> Any:  # noqa: A002 - the standard's names
+    if min is not None:
+        x = np.maximum(x, min)
+    return x if max is None else np.minimum(x, max)
+
+
+def _reduction(ufunc: np.ufunc) -> Any:
+    def reduce(x: Any, /, *, axis: Any = None, keepdims: bool = False) -> Any:
+        return ufunc.reduce(x, axis=axis, keepdims=keepdims)
+
+    return reduce
+
+
+def _sum(x: Any, /, *, axis: Any = None, dtype: Any = None, keepdims: bool = False) -> Any:
+    if dtype is None and x.dtype == np.bool_:
+        dtype = np.int64  # the standard's sum of booleans counts them
+    return np.add.reduce(x, axis=axis, dtype=dtype, keepdims=keepdims)
+
+
+def _numpy_namespace() -> Any:
+    """numpy as an array API namespace, with the reductions and `clip` called as the ufuncs
+    they wrap: the same numbers, without numpy's per-call argument handling, which costs
+    more than the arithmetic on the small arrays of a control step."""
+    names = {name: getattr(np, name) for name in dir(np) if not name.startswith("_")}
+    names.update(
+        sum=_sum,
+        max=_reduction(np.maximum),
+        min=_reduction(np.minimum),
+        any=_reduction(np.logical_or),
+        all=_reduction(np.logical_and),
+        clip=_clip,
+    )
+    return types.SimpleNamespace(**names)
+
+
+NUMPY = _numpy_namespace()
+"""The namespace of numpy arrays (`namespace` returns it)."""
+
+
+def namespace(x: Any) -> Any:
+    """The array API namespace of an array: `NUMPY` for numpy arrays (numpy 2 conforms),
+    otherwise the one `array_api_compat` gives (torch, or a strict test namespace)."""
+    if isinstance(x, np.ndarray | np.generic):
+        return NUMPY
+    import array_api_compat
+
+    return array_api_compat.array_namespace(x)
+
+
+# --------------------------------------------------------------------------- random numbers
+
+
+def seed_streams(seed: int) -> dict[str, np.random.SeedSequence]:
+    """The trial's streams (`STREAMS`), all from `SeedSequence(seed)`."""
+    return dict(zip(STREAMS, np.random.SeedSequence(seed).spawn(len(STREAMS)), strict=True))
+
+
+def _splitmix(z: np.ndarray) -> np.ndarray:
+    """SplitMix64's output function (Steele, Lea and Flood 2014): a bijective 64-bit mix."""
+    z = (z ^ (z >> np.uint64(30))) * _MIX1
+    z = (z ^ (z >> np.uint64(27))) * _MIX2
+    return z ^ (z >> np.uint64(31))
+
+
+class Random:
+    """Counter-based random numbers: one independent stream per robot.
+
+    Number n (n = 1, 2, ...) of a robot's stream is SplitMix64's output for the state
+    key + n * increment, which is exactly SplitMix64's sequence started at the robot's key.
+    A robot's numbers depend on its key and on how many it has drawn, nothing else, so
+    drawing for a whole batch at once, or for a subset (`rows`), gives each robot what it
+    would draw alone. Draws are made on the host and are cheap: a dozen array operations
+    for the whole batch.
+    """
+
+    def __init__(self, seeds: Sequence[np.random.SeedSequence]):
+        self.keys = np.array([s.generate_state(1, np.uint64)[0] for s in seeds], np.uint64)
+        self.drawn = np.zeros(len(seeds), dtype=np.uint64)
+        """How many numbers each robot has drawn so far."""
+        self._steps: dict[int, np.ndarray] = {}
+        """n -> the increments of draws 1..n, made once per size."""
+
+    def __len__(self) -> int:
+        return len(self.keys)
+
+    def uniform(self, n: int, rows: np.ndarray | None = None) -> np.ndarray:
+        """(robots, n) float64 in [0, 1): the next n numbers of each robot in `rows` (all
+        robots if None; an index array otherwise), advancing only those robots' streams."""
+        keys = self.keys if rows is None else self.keys[rows]
+        start = self.drawn if rows is None else self.drawn[rows]
+        if n not in self._steps:
+            self._steps[n] = np.arange(1, n + 1, dtype=np.uint64) * _GOLDEN
+        states = (keys + start * _GOLDEN)[:, None] + self._steps[n]
+        if rows is None:
+            self.drawn += np.uint64(n)
+        else:
+            self.drawn[rows] = start + np.uint64(n)
+        return (_splitmix(states) >> _MANTISSA_SHIFT).astype(np.float64) * _UNIT
+
+    def integers(self, high: np.ndarray | int, n: int, rows: np.ndarray | None = None):
+        """(robots, n) int64 uniform in 0 .. high - 1 (`high` per robot or shared): one
+        uniform number each, scaled and floored."""
+        u = self.uniform(n, rows)
+        high = np.asarray(high, dtype=np.float64)
+        return np.minimum(np.floor(u * high.reshape(-1, 1)), high.reshape(-1, 1) - 1).astype(
+            np.int64
+        )
+
+
+# --------------------------------------------------------------------------- tables and grids
+
+
+def interp(x: Any, xs: np.ndarray, ys: np.ndarray) -> Any:
+    """The piecewise-linear table (xs increasing -> ys) at every element of x, held at the
+    end values outside it: `numpy.interp` on numpy arrays, the same function elsewhere."""
+    xp = namespace(x)
+    if xp is NUMPY:
+        return np.interp(x, xs, ys)
+    xs_, ys_ = xp.asarray(xs, dtype=x.dtype), xp.asarray(ys, dtype=x.dtype)
+    j = xp.clip(xp.searchsorted(xs_, x, side="right") - 1, 0, xs_.shape[0] - 2)
+    x0, x1 = xp.take(xs_, j), xp.take(xs_, j + 1)
+    t = xp.clip((x - x0) / (x1 - x0), 0.0, 1.0)
+    y0, y1 = xp.take(ys_, j), xp.take(ys_, j + 1)
+    return y0 + t * (y1 - y0)
+
+
+def bilinear(grid: Any, origin: tuple[float, float], spacing: float, x: Any, y: Any) -> Any:
+    """Values of grids (G, nx, ny) at points (x, y) of any shape S: shape (G, *S).
+
+    Grid point (i, j) sits at origin + spacing * (i, j); points outside take the edge's
+    value. Each result is the bilinear blend of the four grid points around its point.
+    """
+    xp = namespace(x)
+    n_grids, nx, ny = grid.shape
+    flat = xp.reshape(grid, (n_grids, nx * ny))
+
+    def cell(coordinate: Any, start: float, n: int) -> tuple[Any, Any]:
+        u = xp.clip((coordinate - start) / spacing, 0.0, float(n - 1))
+        i = xp.clip(xp.astype(xp.floor(u), xp.int64), 0, n - 2)
+        return i, u - xp.astype(i, u.dtype)
+
+    i, tx = cell(xp.reshape(x, (-1,)), origin[0], nx)
+    j, ty = cell(xp.reshape(y, (-1,)), origin[1], ny)
+
+    def at(di: int, dj: int) -> Any:
+        return xp.take(flat, (i + di) * ny + (j + dj), axis=1)
+
+    low = at(0, 0) + tx * (at(1, 0) - at(0, 0))
+    high = at(0, 1) + tx * (at(1, 1) - at(0, 1))
+    return xp.reshape(low + ty * (high - low), (n_grids, *x.shape))
+
+
+# --------------------------------------------------------------------------- configs of a batch
+
+
+def per_robot(configs: Sequence[Any], field: str, dtype: Any = np.float64) -> np.ndarray:
+    """(B,) the value of a config field for each robot of a batch."""
+    return np.array([getattr(c, field) for c in configs], dtype=dtype)
+
+
+def shared(configs: Sequence[Any], field: str) -> Any:
+    """A config field that sets the shape of the batch's arrays, so every robot must share
+    it: its one value, or a one-line error naming the field."""
+    values = {_frozen(getattr(c, field)) for c in configs}
+    if len(values) != 1:
+        raise ValueError(
+            f"a batch mixes {len(values)} values of {type(configs[0]).__name__}.{field}, which"
+            " sets array shapes; batch only trials that share it"
+        )
+    return getattr(configs[0], field)
+
+
+def _frozen(value: Any) -> Any:
+    """A hashable stand-in for a config value (lists and tuples of numbers included)."""
+    if isinstance(value, list | tuple):
+        return tuple(_frozen(v) for v in value)
+    if isinstance(value, float) and math.isnan(value):
+        return "nan"
+    return value
