@@ -5,7 +5,7 @@ import json
 import numpy as np
 from scipy import stats as sps
 
-from emorl.experiments import records
+from emorl.experiments import folders, records
 from emorl.experiments.report import CLAIMS, ReportConfig, collect, judge, report
 
 
@@ -25,7 +25,7 @@ def known_sweep(tmp_path, values: dict[str, list[float]]):
                                      "anger": 0.1, "neutral": 0.1},
             }  # fmt: skip
             records.write_json(folder / "summary.json", summary)
-            records.write_status(folder, records.STATE_FINISHED, 0)
+            records.write_status(folder, folders.STATE_FINISHED, 0)
             trials.append({"condition": condition, "seed": seed,
                            "folder": str(folder.relative_to(root))})  # fmt: skip
     records.write_json(root / "sweep.json", {"trials": trials})

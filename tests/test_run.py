@@ -10,7 +10,7 @@ import time
 import pytest
 
 from emorl.cli import main
-from emorl.experiments import kernels, records
+from emorl.experiments import folders, kernels, records
 from emorl.experiments.config import RunConfig, parse_cli, replace
 from emorl.experiments.run import run
 
@@ -109,7 +109,7 @@ def test_a_killed_run_leaves_a_readable_rollout_and_says_it_did_not_finish(tmp_p
     try:
         deadline = time.time() + 60
         while time.time() < deadline:
-            status = folder / records.STATUS_FILE
+            status = folder / folders.STATUS_FILE
             if status.exists() and records.read_status(folder).get("rows", 0) >= 100:
                 break
             time.sleep(0.2)

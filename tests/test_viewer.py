@@ -12,7 +12,6 @@ import subprocess
 import sys
 import threading
 import time
-from fnmatch import fnmatch
 from pathlib import Path
 
 import numpy as np
@@ -20,11 +19,11 @@ import pyarrow.parquet as pq
 import pytest
 from PIL import Image
 
-from emorl.experiments import records
+from emorl.experiments import folders, records
 from emorl.experiments.config import RunConfig, replace
 from emorl.experiments.records import RolloutWriter, RunFolderError, create_run_folder
-from emorl.experiments.run import MODEL_FILE, run
-from emorl.viewer import launch_background, live
+from emorl.experiments.run import run
+from emorl.viewer import launch_background
 from emorl.viewer.app import ViewerApp, ViewerStyle, export_html, serve
 from emorl.viewer.cli import main as cli_main
 from emorl.viewer.data import EVENT_KINDS, next_event, open_target
@@ -144,7 +143,7 @@ def _port_open(port: int) -> bool:
 
 def _recorded_pose(folder: Path) -> np.ndarray:
     """x, y, heading read straight from the Parquet file, not through the viewer."""
-    table = pq.read_table(folder / records.ROLLOUT_FILE, columns=["x", "y", "heading"])
+    table = pq.read_table(folder / folders.ROLLOUT_FILE, columns=["x", "y", "heading"])
     return np.stack([table.column(c).to_numpy() for c in ("x", "y", "heading")], axis=1)
 
 
@@ -262,7 +261,7 @@ def test_play_pause_and_speed(app: ViewerApp):
 def _truncated_copy(run_folder: Path, tmp_path: Path) -> Path:
     broken = tmp_path / "truncated"
     shutil.copytree(run_folder, broken)
-    rollout = broken / records.ROLLOUT_FILE
+    rollout = broken / folders.ROLLOUT_FILE
     rollout.write_bytes(rollout.read_bytes()[: rollout.stat().st_size // 2])
     return broken
 
@@ -314,25 +313,37 @@ def test_cli_module_prints_a_one_line_error(run_folder: Path, tmp_path: Path):
 # --------------------------------------------------------------------------- live runs
 
 
-def test_live_file_names_match_records():
-    """live.py repeats records' names to wait without numpy; they must not drift."""
-    assert (live.STATUS_FILE, live.ROLLOUT_FILE, live.PARTS_DIR, live.RUNNING) == (
-        records.STATUS_FILE,
-        records.ROLLOUT_FILE,
-        records.PARTS_DIR,
-        records.STATE_RUNNING,
-    )
-    assert fnmatch(records.PART_NAME.format(index=0), live.PART_GLOB)
-    assert live.MODEL_FILE == MODEL_FILE
+def test_waiting_for_a_live_run_loads_no_numpy():
+    """--follow waits on the file names before it loads numpy, pyarrow or MuJoCo."""
+    code = "import sys, emorl.viewer.live; print('numpy' in sys.modules)"
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert done.stdout.strip() == "False"
+
+
+def _steps_as_values(table, schema) -> list[dict]:
+    """A rollout's rows as the writer takes them: one (1, width) array per column group."""
+    out = []
+    for row in table.to_pylist():
+        values = {}
+        for column in schema:
+            if column.kind == "string":
+                values[column.key] = np.array([column.categories.index(row[column.key])])
+            else:
+                values[column.key] = np.array([[row[name] for name in column.names]])
+        out.append(values)
+    return out
 
 
 def test_live_run_is_followed_until_the_user_scrubs_back(run_folder: Path, tmp_path: Path):
     """Replays a finished run's rows through the real writer, as a run in progress would."""
-    rows = records.load_rollout(run_folder).to_pylist()
+    from emorl.mind.behaviours import BEHAVIOURS
+
+    schema = records.rollout_schema(BEHAVIOURS, n_lamps=3)
+    rows = _steps_as_values(records.load_rollout(run_folder), schema)
     live = create_run_folder(tmp_path / "live")
-    for name in (records.CONFIG_FILE, records.METADATA_FILE, "model.xml"):
+    for name in (folders.CONFIG_FILE, folders.METADATA_FILE, folders.MODEL_FILE):
         shutil.copy(run_folder / name, live / name)
-    writer = RolloutWriter(live, chunk_rows=LIVE_CHUNK)
+    writer = RolloutWriter([live], [schema], chunk_rows=LIVE_CHUNK)
     waited = threading.Thread(
         target=wait_for_rows, args=(live, LIVE_POLL_S, LIVE_TIMEOUT_S, lambda _: None)
     )
@@ -354,7 +365,7 @@ def test_live_run_is_followed_until_the_user_scrubs_back(run_folder: Path, tmp_p
         assert not viewer.following
         for row in rows[4 * LIVE_CHUNK :]:
             writer.append(row)
-        writer.close()
+        writer.close_all()
         assert _wait(lambda: not viewer.replay.running), "the finished run was not reloaded"
         assert viewer.replay.n == len(rows) and viewer.frame == 10
     finally:

@@ -38,10 +38,10 @@ PINNED_ARGS = (
 def pinned_rollout_digest(out: Path) -> str:
     """Run the pinned command into `out` (a new folder) and return its rollout's SHA-256."""
     from emorl.cli import main
-    from emorl.experiments import records
+    from emorl.experiments import folders
 
     main(["run", *PINNED_ARGS, "--out", str(out)])
-    return hashlib.sha256((Path(out) / records.ROLLOUT_FILE).read_bytes()).hexdigest()
+    return hashlib.sha256((Path(out) / folders.ROLLOUT_FILE).read_bytes()).hexdigest()
 
 
 def versions() -> str:

@@ -14,7 +14,7 @@ import mujoco
 import numpy as np
 import pyarrow as pa
 
-from emorl.experiments import records
+from emorl.experiments import folders, records
 from emorl.experiments.folders import MODEL_FILE, SWEEP_FILE
 from emorl.experiments.records import RunFolderError
 from emorl.mind.behaviours import BEHAVIOURS
@@ -63,7 +63,7 @@ class Replay:
 
     @property
     def running(self) -> bool:
-        return self.status["state"] == records.STATE_RUNNING
+        return self.status["state"] == folders.STATE_RUNNING
 
     def names(self, prefix: str) -> list[str]:
         """Names after `prefix_` in column order: names('emotion') -> ['happiness', ...]."""
@@ -128,13 +128,13 @@ def load_replay(folder: Path, model: tuple[mujoco.MjModel, str] | None = None) -
     """Read and check one run folder; `model` reuses an already compiled MJCF (live reloads)."""
     folder = Path(folder)
     status = records.read_status(folder)
-    config = records.read_json(folder / records.CONFIG_FILE)
+    config = records.read_json(folder / folders.CONFIG_FILE)
     for name in TASK_NUMBERS:
-        _task_number(config, name, folder / records.CONFIG_FILE)
+        _task_number(config, name, folder / folders.CONFIG_FILE)
     mj_model, xml = model if model is not None else load_model(folder)
     table = records.load_rollout(folder)
     where = folder / (
-        records.ROLLOUT_FILE if status["state"] == records.STATE_FINISHED else records.PARTS_DIR
+        folders.ROLLOUT_FILE if status["state"] == folders.STATE_FINISHED else folders.PARTS_DIR
     )
     if table.num_rows == 0:
         raise RunFolderError(f"{where} has no rows; wait for the run or re-run it")
@@ -248,13 +248,13 @@ def open_target(path: Path) -> Target:
         raise RunFolderError(f"{path} is not a folder; point at a run folder or a sweep folder")
     if (path / SWEEP_FILE).is_file():
         return _read_sweep(path)
-    if not (path / records.STATUS_FILE).is_file():
+    if not (path / folders.STATUS_FILE).is_file():
         raise RunFolderError(
-            f"{path} is neither a run folder (no {records.STATUS_FILE}) nor a sweep folder"
+            f"{path} is neither a run folder (no {folders.STATUS_FILE}) nor a sweep folder"
             f" (no {SWEEP_FILE}); point at a folder written by emorl run or emorl sweep"
         )
     seed = 0
-    metadata = path / records.METADATA_FILE
+    metadata = path / folders.METADATA_FILE
     if metadata.is_file():
         value = records.read_json(metadata).get("seed", 0)
         seed = value if isinstance(value, int) else 0

@@ -36,12 +36,12 @@ def _fail(message: str) -> None:
 
 def _signature(folder: Path) -> tuple[Any, ...]:
     """Cheap fingerprint of what a run has written: changes whenever new rows land."""
-    from emorl.experiments import records
+    from emorl.experiments import folders, records
 
     status = records.read_status(folder)
-    parts_dir = folder / records.PARTS_DIR
+    parts_dir = folder / folders.PARTS_DIR
     parts = sorted(p.name for p in parts_dir.iterdir()) if parts_dir.is_dir() else []
-    merged = folder / records.ROLLOUT_FILE
+    merged = folder / folders.ROLLOUT_FILE
     mtime = merged.stat().st_mtime_ns if merged.exists() else 0
     return status["state"], status["rows"], tuple(parts), mtime
 
