@@ -42,31 +42,74 @@ def _clip(x: Any, min: Any = None, max: Any = None) -> Any:  # noqa: A002 - the 
     return x if max is None else np.minimum(x, max)
 
 
+SHORT_AXIS = 4
+"""Axes up to this length are reduced element by element (n - 1 binary ufunc calls, in
+order): numpy's reduction machinery costs several times more on them."""
+
+
+def _slices(x: Any, axis: int) -> list[Any]:
+    axis = axis % x.ndim
+    return [x[(slice(None),) * axis + (k,)] for k in range(x.shape[axis])]
+
+
 def _reduction(ufunc: np.ufunc) -> Any:
     def reduce(x: Any, /, *, axis: Any = None, keepdims: bool = False) -> Any:
+        if isinstance(axis, int) and not keepdims and 1 < x.shape[axis] <= SHORT_AXIS:
+            parts = _slices(x, axis)
+            result = ufunc(parts[0], parts[1])
+            for part in parts[2:]:
+                result = ufunc(result, part)
+            return result
         return ufunc.reduce(x, axis=axis, keepdims=keepdims)
 
     return reduce
 
 
+def _any(x: Any, /, *, axis: Any = None, keepdims: bool = False) -> Any:
+    if axis is None and not keepdims:
+        return np.bool_(np.count_nonzero(x))  # a whole-array test: counting is cheapest
+    return _reduction(np.logical_or)(x, axis=axis, keepdims=keepdims)
+
+
+def _all(x: Any, /, *, axis: Any = None, keepdims: bool = False) -> Any:
+    if axis is None and not keepdims:
+        return np.bool_(np.count_nonzero(x) == np.size(x))
+    return _reduction(np.logical_and)(x, axis=axis, keepdims=keepdims)
+
+
+def _stack(arrays: Any, /, *, axis: int = 0) -> Any:
+    if axis in (-1, 1) and all(a.ndim == 1 for a in arrays):  # columns side by side
+        return np.ascontiguousarray(np.array(arrays).T)
+    return np.stack(arrays, axis=axis)
+
+
 def _sum(x: Any, /, *, axis: Any = None, dtype: Any = None, keepdims: bool = False) -> Any:
     if dtype is None and x.dtype == np.bool_:
         dtype = np.int64  # the standard's sum of booleans counts them
+    if dtype is None:
+        return _reduction(np.add)(x, axis=axis, keepdims=keepdims)
     return np.add.reduce(x, axis=axis, dtype=dtype, keepdims=keepdims)
 
 
 def _numpy_namespace() -> Any:
     """numpy as an array API namespace, with the reductions and `clip` called as the ufuncs
-    they wrap: the same numbers, without numpy's per-call argument handling, which costs
-    more than the arithmetic on the small arrays of a control step."""
+    they wrap (over short axes element by element, `SHORT_AXIS`), `take`, `reshape`,
+    `astype` and `argmax` as array methods, and `stack` of columns as one copy: numpy's
+    per-call argument handling costs more than the arithmetic on the small arrays of a
+    control step."""
     names = {name: getattr(np, name) for name in dir(np) if not name.startswith("_")}
     names.update(
         sum=_sum,
         max=_reduction(np.maximum),
         min=_reduction(np.minimum),
-        any=_reduction(np.logical_or),
-        all=_reduction(np.logical_and),
+        any=_any,
+        all=_all,
         clip=_clip,
+        take=lambda x, indices, /, *, axis=None: x.take(indices, axis=axis),
+        reshape=lambda x, shape, /: x.reshape(shape),
+        astype=lambda x, dtype, /, *, copy=True: x.astype(dtype, copy=copy),
+        argmax=lambda x, /, *, axis=None: x.argmax(axis=axis),
+        stack=_stack,
     )
     return types.SimpleNamespace(**names)
 
@@ -170,21 +213,17 @@ def bilinear(grid: Any, origin: tuple[float, float], spacing: float, x: Any, y: 
     """
     xp = namespace(x)
     n_grids, nx, ny = grid.shape
+    u = xp.clip((xp.reshape(x, (-1,)) - origin[0]) / spacing, 0.0, nx - 1.0)
+    v = xp.clip((xp.reshape(y, (-1,)) - origin[1]) / spacing, 0.0, ny - 1.0)
+    i = xp.clip(xp.astype(u, xp.int64), 0, nx - 2)  # u >= 0: truncation is the floor
+    j = xp.clip(xp.astype(v, xp.int64), 0, ny - 2)
+    tx, ty = u - xp.astype(i, u.dtype), v - xp.astype(j, v.dtype)
+    # The four grid points around each point, (0, 0), (0, 1), (1, 0), (1, 1), in one gather.
+    corners = xp.reshape(i * ny + j, (1, -1)) + xp.asarray(((0,), (1,), (ny,), (ny + 1,)))
     flat = xp.reshape(grid, (n_grids, nx * ny))
-
-    def cell(coordinate: Any, start: float, n: int) -> tuple[Any, Any]:
-        u = xp.clip((coordinate - start) / spacing, 0.0, float(n - 1))
-        i = xp.clip(xp.astype(xp.floor(u), xp.int64), 0, n - 2)
-        return i, u - xp.astype(i, u.dtype)
-
-    i, tx = cell(xp.reshape(x, (-1,)), origin[0], nx)
-    j, ty = cell(xp.reshape(y, (-1,)), origin[1], ny)
-
-    def at(di: int, dj: int) -> Any:
-        return xp.take(flat, (i + di) * ny + (j + dj), axis=1)
-
-    low = at(0, 0) + tx * (at(1, 0) - at(0, 0))
-    high = at(0, 1) + tx * (at(1, 1) - at(0, 1))
+    gathered = xp.reshape(xp.take(flat, xp.reshape(corners, (-1,)), axis=1), (n_grids, 4, -1))
+    v00, v01, v10, v11 = (gathered[:, k] for k in range(4))
+    low, high = v00 + tx * (v10 - v00), v01 + tx * (v11 - v01)
     return xp.reshape(low + ty * (high - low), (n_grids, *x.shape))
 
 

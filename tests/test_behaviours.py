@@ -60,7 +60,8 @@ def test_seek_light_reaches_a_visible_lamp():
 def test_seek_light_stays_still_in_the_dark():
     env, b = setup()
     dark = np.full((1, 8), env.task.rules.light.dark)
-    assert np.array_equal(b.seek({"light": dark, "ir": np.zeros((1, 8))}), np.zeros((1, 2)))
+    still = b.act(np.array([SEEK]), {"light": dark, "ir": np.zeros((1, 8))})
+    assert np.array_equal(still, np.zeros((1, 2)))
 
 
 def test_avoid_backs_off_a_wall():
@@ -78,7 +79,8 @@ def test_avoid_backs_off_a_wall():
 
 def test_avoid_stays_still_with_nothing_near():
     env, b = setup()
-    assert np.array_equal(b.avoid({"ir": np.full((1, 8), 3.0)}), np.zeros((1, 2)))
+    still = b.act(np.array([AVOID]), {"ir": np.full((1, 8), 3.0), "light": np.zeros((1, 8))})
+    assert np.array_equal(still, np.zeros((1, 2)))
 
 
 def test_wall_following_keeps_a_distance_without_crashing_in_most_starts():
@@ -98,7 +100,7 @@ def test_wall_following_keeps_a_distance_without_crashing_in_most_starts():
 def test_wall_following_goes_full_speed_with_no_wall_in_sight():
     env, b = setup()
     full = np.full((1, 2), env.task.rules.full_speed)
-    assert np.array_equal(b.wall({"ir": np.zeros((1, 8))}), full)
+    assert np.array_equal(b.act(np.array([WALL]), {"ir": np.zeros((1, 8))}), full)
 
 
 def test_each_robot_runs_its_own_behaviour_with_its_own_gains():

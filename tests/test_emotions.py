@@ -89,7 +89,7 @@ class OneEmotions(EmotionModel):
         state = super().step(np.asarray(sensations)[None])
         return EmotionState(
             state.feelings[0], state.hormones[0], state.intensities[0],
-            int(state.dominant[0]), float(state.reward[0]),
+            int(state.dominant[0]), float(state.reward[0]), float(state.dominant_intensity[0]),
         )  # fmt: skip
 
 

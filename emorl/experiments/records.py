@@ -437,8 +437,10 @@ class RolloutWriter:
         n = len(self.folders)
         self.chunk_rows = chunk_rows
         self._buffers = {
-            c.key: np.zeros((n, chunk_rows, c.width), dtype=c.buffer_dtype) for c in self.schemas[0]
+            c.key: np.zeros((n, chunk_rows, *([c.width] if c.suffixes else [])), c.buffer_dtype)
+            for c in self.schemas[0]
         }
+        """Per column group, (B, chunk_rows) or (B, chunk_rows, width) for a vector."""
         self._buffered = 0
         self._written = np.zeros(n, dtype=np.int64)
         self._parts = 0
@@ -457,16 +459,16 @@ class RolloutWriter:
         value for all runs."""
         if not self.open.any():
             raise RunFolderError(f"{self.folders[0]}: the rollout writer is closed")
-        if set(values) != set(self._buffers):
+        if len(values) != len(self._buffers) or self._written.sum() + self._buffered == 0:
             missing = sorted(set(self._buffers) - set(values))
             extra = sorted(set(values) - set(self._buffers))
-            raise ValueError(f"rollout row lacks {missing} and has unknown {extra}")
+            if missing or extra:
+                raise ValueError(f"rollout row lacks {missing} and has unknown {extra}")
         if self._buffered == self.chunk_rows:  # the last flush failed: retry it first
             self._flush()
         i = self._buffered
         for key, buffer in self._buffers.items():
-            value = np.asarray(values[key])
-            buffer[:, i] = value if value.ndim == 0 else value.reshape(len(buffer), -1)
+            buffer[:, i] = values[key]
         self._buffered = i + 1
         if self._buffered == self.chunk_rows:
             self._flush()
@@ -477,7 +479,9 @@ class RolloutWriter:
         for column in self.schemas[run]:
             block = self._buffers[column.key][run, :n]
             if column.kind == "string":
-                arrays.append(pa.array(column.categories).take(pa.array(block[:, 0])))
+                arrays.append(pa.array(column.categories).take(pa.array(block)))
+            elif not column.suffixes:
+                arrays.append(pa.array(block))
             else:
                 arrays.extend(
                     pa.array(np.ascontiguousarray(block[:, j])) for j in range(column.width)

@@ -30,7 +30,7 @@ from emorl.experiments import folders, kernels, records
 from emorl.experiments.config import RunConfig, to_dict
 from emorl.experiments.summary import Tally, summarize
 from emorl.mind.behaviours import BEHAVIOURS
-from emorl.mind.controller import SELECTIONS, Mind, MindStep, choice_names
+from emorl.mind.controller import LEARNED, Mind, MindStep, choice_names
 from emorl.mind.emotions import EMOTIONS, MOODS
 from emorl.mind.sensations import SENSATIONS, BodyRanges
 from emorl.world.khepera import Arena, load_arena
@@ -237,7 +237,7 @@ class Batch:
             [c.mind for c in configs], body_ranges(self.rules), self.rules.sensor_angles,
             self.rules.dt, seeds,
         )  # fmt: skip
-        self.learned = self.mind.selection == SELECTIONS.index("learned")
+        self.learned = self.mind.selection == LEARNED
         self.tally = Tally(self.mind.choices, self.rules.dt, first.curve_window)
         self.writer = None
         if first.record:
@@ -250,27 +250,19 @@ class Batch:
 
     def simulate(self, progress: bool | Callable[[int], None]) -> float:
         """The control loop for the whole run length; returns the wall-clock seconds."""
-        rules, robots, mind, writer = self.rules, self.robots, self.mind, self.writer
         n = len(self.configs)
         bar = None
         if progress is True:
             bar = tqdm(total=self.steps * n, unit="robot-step", mininterval=0.5, unit_scale=True)
-        obs = self.obs
         started = time.perf_counter()
         # A trial that fails goes on being computed beside the others, on its last readings,
         # and its numbers may overflow: that is reported once, as its error, not as warnings.
         with np.errstate(all="ignore"):
             for step in range(self.steps):
-                command, m = mind.act(obs)
-                if writer is not None:
-                    writer.append(rollout_row(step, rules, robots.rows, obs, command, m))
-                self.tally.add(obs, m, rules.counters)
-                robots.step(rules.clip(np.where(self.running[:, None], command, 0.0)))
-                obs = rules.after_step(robots)
-                self._check(m)
+                m = self.step(step)
                 if not self.running.any():
                     break
-                self._progress(step, bar, progress, obs, m)
+                self._progress(step, bar, progress, m)
         if bar is not None:
             bar.update(self.steps * n - bar.n)
             bar.close()
@@ -278,13 +270,29 @@ class Batch:
             progress((self.steps % PROGRESS_EVERY) * n)
         return time.perf_counter() - started
 
-    def _progress(self, step: int, bar, progress, obs: dict, m: MindStep) -> None:
+    def step(self, step: int) -> MindStep:
+        """One control step of every trial: the minds act, the rows are recorded, the
+        physics and the task's rules advance."""
+        rules, robots, obs = self.rules, self.robots, self.obs
+        command, m = self.mind.act(obs)
+        if self.writer is not None:
+            self.writer.append(rollout_row(step, rules, robots.rows, obs, command, m))
+        self.tally.add(obs, m, rules.counters)
+        if not self.running.all():  # a failed trial's robot stands still
+            command = np.where(self.running[:, None], command, 0.0)
+        self.command = rules.clip(command)
+        robots.step(self.command)
+        self.obs = rules.after_step(robots)
+        self._check(m)
+        return m
+
+    def _progress(self, step: int, bar, progress, m: MindStep) -> None:
         if (step + 1) % PROGRESS_EVERY:
             return
         n = len(self.configs)
         if bar is not None:
             bar.update(PROGRESS_EVERY * n)
-            bar.set_postfix_str(self._postfix(step + 1, obs, m), refresh=False)
+            bar.set_postfix_str(self._postfix(step + 1, self.obs, m), refresh=False)
         elif callable(progress):
             progress(PROGRESS_EVERY * n)
 
@@ -300,22 +308,23 @@ class Batch:
 
     def _check(self, m: MindStep) -> None:
         """Close the trials that failed this step: physics blown up, learner values not finite."""
-        values_lost = self.learned & ~np.all(np.isfinite(m.q), axis=1)
-        for b in np.flatnonzero(self.running):
+        failing = self.running & ~self.robots.alive
+        if m.decision.any():  # Q values change only when a learner decides
+            failing |= self.running & self.learned & ~np.all(np.isfinite(m.q), axis=1)
+        for b in np.flatnonzero(failing):  # rare: most steps nothing fails
             error = self.robots.failed[b]
-            if error is None and values_lost[b]:
+            if error is None:  # the learner's values
                 seconds = self.tally.steps * self.rules.dt
                 error = (
                     f"the learner's Q values stopped being finite at t = {seconds:.2f} s:"
                     " lower mind.learner.learning_rate"
                 )
-            if error is not None:
-                self.errors[b], self.running[b] = error, False
-                self.robots.failed[b] = error  # its physics stops too
-                if self.writer is not None:
-                    self.writer.close(int(b), finished=False, error=error)
-                else:
-                    records.write_status(self.folders[b], folders.STATE_FAILED, error=error)
+                self.robots.stop(b, error)  # its physics stops too
+            self.errors[b], self.running[b] = error, False
+            if self.writer is not None:
+                self.writer.close(int(b), finished=False, error=error)
+            else:
+                records.write_status(self.folders[b], folders.STATE_FAILED, error=error)
 
     def finish(self, wall: float) -> list[str | None]:
         """Close the finished trials: merged rollout, summary, timing, figures."""

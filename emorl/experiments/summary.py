@@ -20,11 +20,6 @@ from emorl.world.task import Counters
 HOUR = 3600.0
 
 
-def one_hot(index: np.ndarray, n: int) -> np.ndarray:
-    """(B, n) int64 rows with a 1 at each robot's index (index -1 is the last column)."""
-    return (np.asarray(index)[:, None] % n == np.arange(n)).astype(np.int64)
-
-
 class Tally:
     """Running sums over B runs (one row each), and each run's learning curve."""
 
@@ -36,12 +31,15 @@ class Tally:
         self.energy_sum, self.reward_sum = np.zeros(n), np.zeros(n)
         self.mood_steps = np.zeros((n, len(MOODS)), dtype=np.int64)
         self.choice_steps = np.zeros((n, len(choices[0])), dtype=np.int64)
-        self.switches, self.decisions, self.mood_changes = (np.zeros(n, np.int64) for _ in "abc")
+        self.switches = np.zeros(n, dtype=np.int64)
+        self.decisions = np.zeros(n, dtype=np.int64)
+        self.mood_changes = np.zeros(n, dtype=np.int64)
         self._last_choice = np.full(n, -1)
         self._last_mood = np.full(n, -1)
         self._window_energy, self._window_reward = np.zeros(n), np.zeros(n)
         self._window_start: Counters | None = None
         self.curves: list[list[dict[str, float]]] = [[] for _ in range(n)]
+        self._robots = np.arange(n)
 
     def add(self, obs: Mapping[str, np.ndarray], m: MindStep, counters: Counters) -> None:
         if self._window_start is None:
@@ -49,8 +47,8 @@ class Tally:
         energy = obs["energy"]
         self.energy_sum += energy
         self.reward_sum += m.reward
-        self.mood_steps += one_hot(m.dominant, len(MOODS))
-        self.choice_steps += one_hot(m.choice, self.choice_steps.shape[1])
+        self.mood_steps[self._robots, m.dominant] += 1  # NEUTRAL (-1): the last column
+        self.choice_steps[self._robots, m.choice] += 1
         self.decisions += m.decision
         self.switches += (m.choice != self._last_choice) & (self._last_choice >= 0)
         self._last_choice = m.choice.copy()

@@ -101,17 +101,23 @@ class Behaviours:
         return xp.max(ir, axis=-1) >= self.obstacle_counts
 
     def act(self, behaviour: Any, obs: Mapping[str, Any]) -> Any:
-        """(B, 2) wheel commands of each robot's behaviour (B,) for its observation."""
+        """(B, 2) wheel commands of each robot's behaviour (B,) for its observation.
+
+        Each behaviour gives a forward speed and a turn rate, as fractions of full speed;
+        only the behaviours some robot runs are evaluated.
+        """
         xp = namespace(obs["ir"])
-        commands = xp.zeros((behaviour.shape[0], 2))
+        forward = turn = xp.zeros(behaviour.shape[0])
         for index, name in enumerate(BEHAVIOURS):
             robots = behaviour == index
-            if xp.any(robots):  # only the behaviours some robot runs
-                commands = xp.where(robots[:, None], getattr(self, name)(obs), commands)
-        return commands
+            if xp.any(robots):
+                go, steer = getattr(self, name)(obs)
+                forward, turn = xp.where(robots, go, forward), xp.where(robots, steer, turn)
+        return self.drive(forward, turn)
 
-    def _drive(self, forward: Any, turn: Any) -> Any:
-        """(B, 2) left, right from forward and turn, both as fractions of full speed."""
+    def drive(self, forward: Any, turn: Any) -> Any:
+        """(B, 2) left, right wheel commands from forward and turn, fractions of full speed:
+        scaled down together where their sum would exceed full speed."""
         xp = namespace(forward)
         scale = xp.maximum(xp.abs(forward) + xp.abs(turn), 1.0)
         return xp.stack([forward - turn, forward + turn], axis=-1) * (self.full / scale)[:, None]
@@ -121,7 +127,7 @@ class Behaviours:
         xp = namespace(weight)
         return xp.atan2(xp.sum(weight * self.sin, axis=-1), xp.sum(weight * self.cos, axis=-1))
 
-    def avoid(self, obs: Mapping[str, Any]) -> Any:
+    def avoid(self, obs: Mapping[str, Any]) -> tuple[Any, Any]:
         """Turn away from the nearest obstacle and move away; still if none is sensed.
 
         With the obstacle in front the robot turns on the spot toward the freer side; once
@@ -129,31 +135,32 @@ class Behaviours:
         """
         xp, ir = namespace(obs["ir"]), obs["ir"]
         bearing = self._bearing(ir / self.ir_max)  # where the obstacles are
-        turn_away = self._drive(xp.zeros_like(bearing), -xp.copysign(self.avoid_turn, bearing))
-        away = xp.atan2(-xp.sin(bearing), -xp.cos(bearing))
-        move_away = self._drive(self.avoid_speed, self.avoid_turn * away)
         ahead = xp.abs(bearing) < np.pi / 2
-        command = xp.where(ahead[:, None], turn_away, move_away)
-        return xp.where(self.obstacle_seen(ir)[:, None], command, 0.0)
+        away = xp.atan2(-xp.sin(bearing), -xp.cos(bearing))
+        seen = self.obstacle_seen(ir)
+        forward = xp.where(seen & ~ahead, self.avoid_speed, 0.0)
+        turn = xp.where(ahead, -xp.copysign(self.avoid_turn, bearing), self.avoid_turn * away)
+        return forward, xp.where(seen, turn, 0.0)
 
-    def seek(self, obs: Mapping[str, Any]) -> Any:
+    def seek(self, obs: Mapping[str, Any]) -> tuple[Any, Any]:
         """Steer toward the brightest light, slowing near it; still if no light is seen."""
         xp, light, ir = namespace(obs["ir"]), obs["light"], obs["ir"]
         bearing = self._bearing(light_level(light, self.dark, self.bright))
         closing = xp.maximum(1.0 - xp.max(ir, axis=-1) / self.ir_max, self.seek_slowest)
         forward = self.seek_speed * closing * xp.clip(xp.cos(bearing), 0.0, None)
-        command = self._drive(forward, self.seek_turn * bearing)
-        return xp.where(self.light_seen(light)[:, None], command, 0.0)
+        seen = self.light_seen(light)
+        return xp.where(seen, forward, 0.0), xp.where(seen, self.seek_turn * bearing, 0.0)
 
-    def wall(self, obs: Mapping[str, Any]) -> Any:
+    def wall(self, obs: Mapping[str, Any]) -> tuple[Any, Any]:
         """Full speed ahead until a wall is found, then keep it at a set distance."""
         xp, ir = namespace(obs["ir"]), obs["ir"]
         left = xp.max(xp.take(ir, self.left, axis=1), axis=1)
         right = xp.max(xp.take(ir, self.right, axis=1), axis=1)
-        front = xp.max(xp.take(ir, self.front, axis=1), axis=1)
+        corner = xp.max(xp.take(ir, self.front, axis=1), axis=1) > self.wall_front_counts
         side = xp.where(left >= right, 1.0, -1.0)  # follow the wall on the nearer side
-        corner = self._drive(xp.zeros_like(side), -side * self.wall_speed)  # turn on the spot
         error = xp.where(side > 0.0, left, right) - self.wall_counts
-        follow = self._drive(self.wall_speed, -side * self.wall_gain * error)
-        command = xp.where((front > self.wall_front_counts)[:, None], corner, follow)
-        return xp.where(self.obstacle_seen(ir)[:, None], command, self.full)
+        # At a corner, turn away on the spot; along a wall, steer to hold the distance.
+        turn = xp.where(corner, -side * self.wall_speed, -side * self.wall_gain * error)
+        seen = self.obstacle_seen(ir)
+        forward = xp.where(seen, xp.where(corner, 0.0, self.wall_speed), 1.0)
+        return forward, xp.where(seen, turn, 0.0)

@@ -16,7 +16,7 @@ from typing import Literal
 
 import numpy as np
 
-from emorl.arrays import Random, per_robot, seed_streams, shared
+from emorl.arrays import NUMPY, Random, per_robot, seed_streams, shared
 from emorl.mind.behaviours import (
     AVOID,
     BEHAVIOURS,
@@ -41,6 +41,8 @@ Control = Literal["behaviours", "actions"]
 Selection = Literal["learned", "random", "fixed", "arbiter"]
 TRIGGERS: tuple[str, ...] = Trigger.__args__
 SELECTIONS: tuple[str, ...] = Selection.__args__
+EMOTION, INTERVAL, STEP = (TRIGGERS.index(name) for name in TRIGGERS)
+LEARNED, RANDOM, FIXED, ARBITER = (SELECTIONS.index(name) for name in SELECTIONS)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -201,7 +203,7 @@ class Mind:
         self.feelings = np.array([x.perception == "feelings" for x in c])
         self.action_level = np.array([x.control == "actions" for x in c])
         trigger = np.array([TRIGGERS.index(x.trigger) for x in c])
-        self.trigger = np.where(self.action_level, TRIGGERS.index("step"), trigger)
+        self.trigger = np.where(self.action_level, STEP, trigger)
         self.selection = np.array([SELECTIONS.index(x.selection) for x in c])
         self.fixed = np.array([BEHAVIOURS.index(x.fixed_behaviour) for x in c])
         self.actions = np.array(
@@ -242,7 +244,7 @@ class Mind:
             - self.reward_restlessness * s[:, RESTLESSNESS]
             - self.reward_hunger * np.maximum(s[:, HUNGER] - self.hunger_free, 0.0)
         )
-        return np.clip(value, -1.0, 1.0)
+        return NUMPY.clip(value, -1.0, 1.0)
 
     def triggered(self, dominant: np.ndarray, intensity: np.ndarray) -> np.ndarray:
         """(B,) whether each robot re-evaluates its behaviour now, by its trigger."""
@@ -252,8 +254,11 @@ class Mind:
             | (dominant != self.start_dominant)
             | (np.abs(intensity - self.start_intensity) > self.intensity_change)
         )
-        by_trigger = np.stack([emotion, n >= self.interval_steps, np.ones(self.n, bool)], axis=1)
-        return (self.choice < 0) | np.take_along_axis(by_trigger, self.trigger[:, None], 1)[:, 0]
+        interval = n >= self.interval_steps
+        by_trigger = NUMPY.where(
+            self.trigger == EMOTION, emotion, interval | (self.trigger == STEP)
+        )
+        return (self.choice < 0) | by_trigger
 
     def arbiter(self, s: np.ndarray, obs: Mapping[str, np.ndarray]) -> np.ndarray:
         """(B,) hand-written coordination: the reference a learner should approach.
@@ -265,33 +270,32 @@ class Mind:
         """
         near = self.behaviours.obstacle_seen(obs["ir"])
         hungry = (s[:, HUNGER] > self.arbiter_hunger) & self.behaviours.light_seen(obs["light"])
-        close = np.max(obs["ir"], axis=-1) / self.behaviours.ir_max > self.arbiter_near
+        close = NUMPY.max(obs["ir"], axis=-1) / self.behaviours.ir_max > self.arbiter_near
         released = np.where(near, AVOID, WALL)
         searching = np.where(hungry, SEEK, np.where(close, AVOID, WALL))
         return np.where(s[:, SMELL] > 0.0, released, searching)
 
     def act(self, obs: Mapping[str, np.ndarray]) -> tuple[np.ndarray, MindStep]:
         """One control step of every robot: feel, maybe decide (and learn), then act."""
+        xp = NUMPY
         sensations = self.sensations.update(obs)
         state = self.emotions.step(sensations)
-        reward = np.where(self.emotion_reward, state.reward, self.sensation_reward(sensations))
-        perceived = np.where(self.feelings[:, None], state.feelings, sensations)
-        dominant = state.dominant
-        intensity = np.where(
-            dominant != NEUTRAL,
-            np.take_along_axis(state.intensities, np.maximum(dominant, 0)[:, None], 1)[:, 0],
-            0.0,
-        )
+        reward = state.reward
+        if not self.emotion_reward.all():
+            reward = xp.where(self.emotion_reward, reward, self.sensation_reward(sensations))
+        perceived = state.feelings
+        if not self.feelings.all():
+            perceived = xp.where(self.feelings[:, None], perceived, sensations)
+        dominant, intensity = state.dominant, state.dominant_intensity
 
         selection = self.selection
-        is_arbiter = selection == SELECTIONS.index("arbiter")
-        decide = self.triggered(dominant, intensity) & ~is_arbiter
+        decide = self.triggered(dominant, intensity) & (selection != ARBITER)
         choice = self.choice.copy()
-        td_error = np.full(self.n, np.nan)
+        td_error = xp.full(self.n, np.nan)
 
-        fixed = decide & (selection == SELECTIONS.index("fixed"))
+        fixed = decide & (selection == FIXED)
         choice[fixed] = self.fixed[fixed]
-        learners = np.flatnonzero(decide & (selection == SELECTIONS.index("learned")))
+        learners = np.flatnonzero(decide & (selection == LEARNED))
         if learners.size:
             experienced = learners[self.choice[learners] >= 0]
             if experienced.size:  # learn from the behaviour that just ended
@@ -307,25 +311,33 @@ class Mind:
             self.q[learners] = self.learner.values(learners, perceived[learners])
             u = self.random.uniform(1, learners)[:, 0]
             choice[learners] = self.learner.select(learners, self.q[learners], u)
-        randoms = np.flatnonzero(decide & (selection == SELECTIONS.index("random")))
+        randoms = np.flatnonzero(decide & (selection == RANDOM))
         if randoms.size:
             choice[randoms] = self.random.integers(self.n_choices, 1, randoms)[:, 0]
-        choice = np.where(is_arbiter, self.arbiter(sensations, obs), choice)
-        decision = decide | (is_arbiter & (choice != self.choice))
+        decision = decide
+        arbiters = selection == ARBITER
+        if arbiters.any():
+            choice = xp.where(arbiters, self.arbiter(sensations, obs), choice)
+            decision = decision | (arbiters & (choice != self.choice))
 
-        self.sensations.reset_restlessness(decision & (choice != self.choice))
-        self.choice = choice
-        self.start_state = np.where(decision[:, None], perceived, self.start_state)
-        self.start_dominant = np.where(decision, dominant, self.start_dominant)
-        self.start_intensity = np.where(decision, intensity, self.start_intensity)
-        self.steps_in_choice = np.where(decision, 0, self.steps_in_choice) + 1
-        self.reward_sum = np.where(decision, 0.0, self.reward_sum) + reward
+        if decision.any():  # a new behaviour starts: its start state, and fresh sums
+            self.sensations.reset_restlessness(decision & (choice != self.choice))
+            self.choice = choice
+            self.start_state = xp.where(decision[:, None], perceived, self.start_state)
+            self.start_dominant = xp.where(decision, dominant, self.start_dominant)
+            self.start_intensity = xp.where(decision, intensity, self.start_intensity)
+            self.steps_in_choice = xp.where(decision, 0, self.steps_in_choice)
+            self.reward_sum = xp.where(decision, 0.0, self.reward_sum)
+        self.steps_in_choice = self.steps_in_choice + 1
+        self.reward_sum = self.reward_sum + reward
 
-        behaviour = np.where(self.action_level, -1, choice)
+        behaviour = choice
+        if self.action_level.any():
+            behaviour = xp.where(self.action_level, -1, choice)
         command = self.behaviours.act(behaviour, obs)
         if self.action_level.any():
             chosen = np.take_along_axis(self.actions, np.maximum(choice, 0)[:, None, None], 1)
-            command = np.where(self.action_level[:, None], chosen[:, 0], command)
+            command = xp.where(self.action_level[:, None], chosen[:, 0], command)
         step = MindStep(
             sensations=sensations,
             feelings=state.feelings,

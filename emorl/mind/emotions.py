@@ -247,6 +247,9 @@ class EmotionState:
     """(B,) signed intensity of the dominant emotion: + if positive, - if negative, 0 if
     neutral."""
 
+    dominant_intensity: np.ndarray
+    """(B,) intensity of the dominant emotion (0 if neutral)."""
+
 
 class EmotionModel:
     """Steps the feelings, intensities and hormones of B robots once per control step (see the
@@ -291,6 +294,7 @@ class EmotionModel:
         peak = xp.max(intensities, axis=-1)
         chosen = peak > self.selection_threshold
         dominant = xp.where(chosen, strongest, NEUTRAL)
+        dominant_intensity = xp.where(chosen, peak, 0.0)
         reward = xp.where(chosen, xp.take(self.sign, strongest) * peak, 0.0)
         # 4. Hormones for the next step: only active emotions release, in proportion to D,
         #    fast where more is demanded than is there, slowly where the excess clears.
@@ -300,4 +304,4 @@ class EmotionModel:
         rising = xp.abs(target) > xp.abs(h)
         alpha = xp.where(rising, self.alpha_rise[:, None], self.alpha_fall[:, None])
         self.hormones = h + alpha * (target - h)
-        return EmotionState(feelings, h, intensities, dominant, reward)
+        return EmotionState(feelings, h, intensities, dominant, reward, dominant_intensity)

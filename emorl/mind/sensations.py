@@ -192,8 +192,9 @@ class Sensations:
         self.filled = min(self.filled + 1, window)
         if self.filled < window:
             return xp.zeros(x.shape[0], dtype=xp.bool)
-        distance = xp.hypot(self.history_x - x[:, None], self.history_y - y[:, None])
-        return xp.max(distance, axis=1) < self.stillness_distance
+        dx, dy = self.history_x - x[:, None], self.history_y - y[:, None]
+        farthest = xp.max(dx * dx + dy * dy, axis=1)  # squared distances: no square roots
+        return farthest < self.stillness_distance * self.stillness_distance
 
     def update(self, obs: Mapping[str, np.ndarray]) -> np.ndarray:
         """Advance the memoryful sensations by one step; return all eight, (B, 8)."""

@@ -58,12 +58,16 @@ REQUIRED_NUMERICS = (
     "light_shadow_grid",
 )
 
-_BAD_STATE = (
+_BAD_STATES = (
     mj.mjtWarning.mjWARN_BADQPOS,
     mj.mjtWarning.mjWARN_BADQVEL,
     mj.mjtWarning.mjWARN_BADQACC,
 )
-"""MuJoCo warnings after which it resets the state: the physics of that robot blew up."""
+"""MuJoCo warnings after which it resets the state (a NaN or huge position, velocity or
+acceleration): the physics of that robot blew up."""
+BAD_STATE = slice(int(_BAD_STATES[0]), int(_BAD_STATES[-1]) + 1)
+"""The same warnings as a slice of `MjData.warning.number` (they are consecutive)."""
+assert [int(w) for w in _BAD_STATES] == list(range(BAD_STATE.start, BAD_STATE.stop))
 
 
 class ModelError(ValueError):
@@ -489,7 +493,7 @@ def place(arena: Arena, data: mj.MjData, x: float, y: float, heading: float) -> 
 def bad_state(data: mj.MjData) -> str | None:
     """The MuJoCo warning that reset this data's state, if one did (else None)."""
     counts = data.warning.number
-    for warning in _BAD_STATE:
+    for warning in _BAD_STATES:
         if counts[warning]:
             return warning.name
     return None

@@ -24,7 +24,7 @@ from concurrent.futures import ThreadPoolExecutor
 import mujoco as mj
 import numpy as np
 
-from emorl.world.khepera import Arena, bad_state, place
+from emorl.world.khepera import BAD_STATE, Arena, bad_state, place
 
 _SENSOR_STAGE = int(mj.mjtDisableBit.mjDSBL_SENSOR)
 _RK4 = int(mj.mjtIntegrator.mjINT_RK4)
@@ -47,10 +47,16 @@ class Robots:
         self.quiet.opt.disableflags |= _SENSOR_STAGE
         self.substeps = substeps
         self.datas = [mj.MjData(self.model) for _ in range(n)]
+        # Views made once per robot: each access through an MjData attribute makes a new one.
+        self._ctrl = [data.ctrl[:2] for data in self.datas]
+        self._sensordata = [data.sensordata for data in self.datas]
+        self._warnings = [data.warning.number[BAD_STATE] for data in self.datas]
         self.rows = np.zeros((n, self.model.nsensordata))
         """(B, nsensordata) each robot's readings after the last step or placement."""
         self.failed: list[str | None] = [None] * n
         """Why each robot's physics stopped (None while it runs)."""
+        self.alive = np.ones(n, dtype=bool)
+        """(B,) whether each robot's physics still runs."""
         self.threads = max(1, min(threads or cores(), n))
         bounds = np.linspace(0, n, self.threads + 1).round().astype(int)
         self._chunks = [range(a, b) for a, b in zip(bounds[:-1], bounds[1:], strict=True)]
@@ -60,10 +66,9 @@ class Robots:
     def __len__(self) -> int:
         return len(self.datas)
 
-    @property
-    def alive(self) -> np.ndarray:
-        """(B,) whether each robot's physics still runs."""
-        return np.array([f is None for f in self.failed])
+    def stop(self, robot: int, reason: str) -> None:
+        """Stop one robot's physics for good: it stays where it is, its readings frozen."""
+        self.failed[robot], self.alive[robot] = reason, False
 
     def close(self) -> None:
         if self._pool is not None:
@@ -71,9 +76,11 @@ class Robots:
             self._pool = None
 
     def place(self, robot: int, x: float, y: float, heading: float) -> None:
-        """Put one robot at rest at a pose and read its sensors there."""
-        place(self.arena, self.datas[robot], x, y, heading)
-        self.rows[robot] = self.datas[robot].sensordata
+        """Put one robot at rest at a pose and read its sensors there (a robot whose physics
+        failed stays where it failed)."""
+        if self.failed[robot] is None:
+            place(self.arena, self.datas[robot], x, y, heading)
+            self.rows[robot] = self._sensordata[robot]
 
     def step(self, commands: np.ndarray) -> None:
         """One control step of every running robot under (B, 2) wheel commands."""
@@ -91,7 +98,7 @@ class Robots:
             if self.failed[b] is not None:
                 continue
             data = self.datas[b]
-            data.ctrl[:2] = self._commands[b]
+            self._ctrl[b][:] = self._commands[b]
             if split:  # dm_control's step, the sensors evaluated only by the last half-steps
                 mj.mj_step2(quiet, data)
                 if n > 2:
@@ -101,10 +108,10 @@ class Robots:
             else:
                 mj.mj_step(model, data, n)
             mj.mj_step1(model, data)
-            warning = bad_state(data)
-            if warning is not None or not np.isfinite(data.qacc).all():
-                self.failed[b] = (
-                    f"the physics blew up at t = {data.time:.3f} s ({warning or 'NaN state'}):"
-                    " check the MJCF's timestep, masses and solver"
+            if any(self._warnings[b].tolist()):  # MuJoCo reset a state it could not step
+                self.stop(
+                    b,
+                    f"the physics blew up at t = {data.time:.3f} s ({bad_state(data)}):"
+                    " check the MJCF's timestep, masses and solver",
                 )
-            self.rows[b] = data.sensordata
+            self.rows[b] = self._sensordata[b]

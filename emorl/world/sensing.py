@@ -82,8 +82,12 @@ class Light:
         else:
             self.dark, self.bright = float(sim[4]), float(sim[5])
         self.lamps = arena.lamp_positions()
-        self.intensity = arena.lamp_intensity()
-        self.attenuation = arena.lamp_attenuation()
+        """(L, 3) where each lamp's light is."""
+        intensity, attenuation = arena.lamp_intensity(), arena.lamp_attenuation()
+        self.intensity = intensity[:, None]
+        """(L, 1) each lamp's intensity, for (lamps, sensors) arrays."""
+        self.a0, self.a1, self.a2 = (attenuation[:, k, None] for k in range(3))
+        """(L, 1) each lamp's constant, linear and quadratic attenuation."""
         self.shadows = arena.shadows
 
     def contributions(self, positions: Any, axes: Any, lit: Any) -> Any:
@@ -94,9 +98,11 @@ class Light:
         khepera-simulator mode, the count drop the Khepera Simulator subtracts from dark.
         """
         xp = namespace(positions)
-        offset = xp.asarray(self.lamps)[None, :, None, :] - positions[:, None, :, :]
-        distance = xp.sqrt(xp.sum(offset * offset, axis=-1))  # (B, L, 8)
-        cosine = xp.sum(axes[:, None, :, :] * offset, axis=-1) / distance
+        # Sensor -> lamp, component by component: (B, L, 8) each.
+        dx, dy, dz = (self.lamps[None, :, k, None] - positions[:, None, :, k] for k in range(3))
+        distance = xp.sqrt(dx * dx + dy * dy + dz * dz)
+        ax, ay, az = (axes[:, None, :, k] for k in range(3))
+        cosine = (ax * dx + ay * dy + az * dz) / distance
         lit = lit[:, :, None]
         if self.mode == "khepera-simulator":
             seen = lit & (distance < self.sim_range) & (cosine > self.sim_cos_limit)
@@ -105,17 +111,11 @@ class Light:
             return xp.where(seen, drop / self.sim_range * self.sim_depth, 0.0)
         shadows = self.shadows
         visible = bilinear(
-            xp.asarray(shadows.visible), shadows.origin, shadows.spacing,
-            positions[..., 0], positions[..., 1],
-        )  # fmt: skip
-        visible = xp.permute_dims(visible, (1, 0, 2))  # (L, B, 8) -> (B, L, 8)
-        a0, a1, a2 = (xp.asarray(self.attenuation[:, k])[:, None] for k in range(3))
-        irradiance = (
-            xp.asarray(self.intensity)[:, None]
-            * xp.clip(cosine, 0.0, None)
-            * visible
-            / (a0 + (a1 + a2 * distance) * distance)
+            shadows.visible, shadows.origin, shadows.spacing, positions[..., 0], positions[..., 1]
         )
+        visible = xp.permute_dims(visible, (1, 0, 2))  # (L, B, 8) -> (B, L, 8)
+        attenuation = self.a0 + (self.a1 + self.a2 * distance) * distance
+        irradiance = self.intensity * xp.clip(cosine, 0.0, None) * visible / attenuation
         return xp.where(lit, irradiance, 0.0)
 
     def counts(self, signal: Any) -> Any:

@@ -253,11 +253,12 @@ class Foraging:
         touching = self.layout.touching(rows)
         onsets = touching & ~self._touching
         self._touching = touching
-        self.counters.collisions += xp.sum(onsets, axis=1)
-        bumped = xp.take(onsets, self.layout.lamp_obstacles, axis=1) & food.lit
-        bumped = bumped & (food.energy > 0.0)
-        food.window = xp.where(bumped, self.window_steps[:, None], food.window)
-        self.counters.bumps += xp.sum(bumped, axis=1)
+        if xp.any(onsets):  # most steps start no contact
+            self.counters.collisions += xp.sum(onsets, axis=1)
+            bumped = xp.take(onsets, self.layout.lamp_obstacles, axis=1) & food.lit
+            bumped = bumped & (food.energy > 0.0)
+            food.window = xp.where(bumped, self.window_steps[:, None], food.window)
+            self.counters.bumps += xp.sum(bumped, axis=1)
         return onsets
 
     def _eat(self, contributions: Any) -> Any:
@@ -283,18 +284,30 @@ class Foraging:
         return total
 
     def _tick_lamps(self) -> bool:
-        """Advance the lamps' clocks one step; True when a lamp went dark or relit."""
+        """Advance the lamps' clocks one step; True when a lamp went dark or relit.
+
+        Each rule runs only where some lamp needs it; where none does it would change
+        nothing.
+        """
         xp, food = self.xp, self.food
-        food.window = xp.clip(food.window - 1, 0, None)
+        changed = False
+        if xp.any(food.window > 0):
+            food.window = xp.clip(food.window - 1, 0, None)
         refilling = food.refill > 0
-        food.refill = xp.where(refilling, food.refill - 1, food.refill)
-        relit = refilling & (food.refill == 0)
-        food.energy = xp.where(relit, self.lamp_capacity[:, None], food.energy)
+        if xp.any(refilling):
+            food.refill = xp.where(refilling, food.refill - 1, food.refill)
+            relit = refilling & (food.refill == 0)
+            if xp.any(relit):
+                food.energy = xp.where(relit, self.lamp_capacity[:, None], food.energy)
+                food.lit = food.lit | relit
+                changed = True
         emptied = food.lit & (food.energy <= 0.0)
-        food.lit = (food.lit | relit) & ~emptied
-        food.window = xp.where(emptied, 0, food.window)
-        food.refill = xp.where(emptied, self.refill_steps[:, None], food.refill)
-        return bool(xp.any(relit) or xp.any(emptied))
+        if xp.any(emptied):
+            food.lit = food.lit & ~emptied
+            food.window = xp.where(emptied, 0, food.window)
+            food.refill = xp.where(emptied, self.refill_steps[:, None], food.refill)
+            changed = True
+        return changed
 
     def _integrate_odometry(self, rows: Any) -> None:
         """Dead reckoning from the wheel encoders, as the robot itself could do."""
