@@ -178,6 +178,18 @@ class Random:
             self.drawn[rows] = start + np.uint64(n)
         return (_splitmix(states) >> _MANTISSA_SHIFT).astype(np.float64) * _UNIT
 
+    def uniform_each(self, counts: np.ndarray, rows: np.ndarray) -> np.ndarray:
+        """(robots, max(counts)) float64 in [0, 1): the next counts[k] numbers of robot
+        rows[k] in row k (entries past a robot's count are not its numbers: ignore them),
+        advancing each robot's stream by its own count only."""
+        counts = np.asarray(counts, dtype=np.uint64)
+        n = int(counts.max(initial=0))
+        keys, start = self.keys[rows], self.drawn[rows]
+        offsets = np.arange(1, n + 1, dtype=np.uint64) * _GOLDEN
+        states = (keys + start * _GOLDEN)[:, None] + offsets
+        self.drawn[rows] = start + counts
+        return (_splitmix(states) >> _MANTISSA_SHIFT).astype(np.float64) * _UNIT
+
     def integers(self, high: np.ndarray | int, n: int, rows: np.ndarray | None = None):
         """(robots, n) int64 uniform in 0 .. high - 1 (`high` per robot or shared): one
         uniform number each, scaled and floored."""

@@ -63,8 +63,10 @@ TARGET_MEMORY_BATCH_MB = 2000.0
 TARGET_SWEEP = 1.8
 """Sweep throughput on 2 cores over 1."""
 MEMORY_BATCH = 128
-SWEEP_TRIALS = (2, 8)
-"""Conditions x seeds of the sweep throughput measurement."""
+SWEEP_TRIALS = (2, 32)
+"""Conditions x seeds of the sweep throughput measurement, in batches of SWEEP_BATCH: two
+batches whether one worker or two run them, so both do the same work."""
+SWEEP_BATCH = 32
 SWEEP_SECONDS = 300.0
 
 
@@ -184,7 +186,8 @@ def sweep_throughput(workers: int, threads: int) -> float:
             sys.executable, "-m", "emorl.cli", "sweep", "--out", f"{tmp}/sweep",
             "--grid", "mind.controller.selection=learned,random", "--seeds", str(seeds),
             "--set", f"duration={SWEEP_SECONDS}", "--workers", str(workers),
-            "--threads", str(threads), "--no-report", "--no-progress",
+            "--threads", str(threads), "--batch-size", str(SWEEP_BATCH), "--no-report",
+            "--no-progress",
         ]  # fmt: skip
         started = time.perf_counter()
         subprocess.run(command, check=True, capture_output=True)
@@ -210,7 +213,7 @@ def paper_trials_per_hour(code: str | None) -> tuple[float, int]:
 
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--batches", type=int, nargs="+", default=[1, 8, 32, 128])
+    parser.add_argument("--batches", type=int, nargs="*", default=[1, 8, 32, 128])
     parser.add_argument("--short", type=float, default=20.0, help="simulated s, short run")
     parser.add_argument("--long", type=float, default=60.0, help="simulated s, long run")
     parser.add_argument("--repeats", type=int, default=3)

@@ -19,17 +19,16 @@ ROOT = Path(__file__).resolve().parents[1]
 
 CHOICES = (
     {},
-    {"OPENBLAS_CORETYPE": "Haswell"},
-    {"OPENBLAS_CORETYPE": "Zen"},
-    {"OPENBLAS_CORETYPE": "Sandybridge"},
+    {"NPY_DISABLE_CPU_FEATURES": "AVX512_SPR"},
+    {"NPY_DISABLE_CPU_FEATURES": "AVX512_SPR AVX512_ICL"},
+    {"NPY_DISABLE_CPU_FEATURES": "AVX512_SPR AVX512_ICL X86_V4"},
+    {"NPY_DISABLE_CPU_FEATURES": "AVX512_SPR AVX512_ICL X86_V4 X86_V3"},
     {"OPENBLAS_CORETYPE": "Nehalem"},
-    {"OPENBLAS_CORETYPE": "Prescott"},
-    {"ATEN_CPU_CAPABILITY": "default"},
-    {"ATEN_CPU_CAPABILITY": "avx2"},
 )
-"""OpenBLAS kernels with FMA (Haswell, Zen), with AVX but no FMA (Sandybridge), SSE only
-(Nehalem, Prescott); torch's portable and AVX2 kernels. A choice the CPU cannot run fails
-and is reported as such."""
+"""numpy's SIMD kernels at each level down from this CPU's (AVX512 with its newer
+extensions, AVX512 (X86_V4), AVX2 (X86_V3), SSE4 (X86_V2)), and, as a control, OpenBLAS
+forced to kernels without FMA: the loop makes no BLAS call, so that must change nothing.
+Disabling a level the CPU lacks changes nothing either."""
 
 PROBE = """
 import sys, tempfile

@@ -11,6 +11,7 @@ import matplotlib
 matplotlib.use("Agg")  # headless: figures go to files, never to a screen
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
+import pyarrow.parquet as pq  # noqa: E402
 
 from emorl.experiments import folders, records  # noqa: E402
 from emorl.mind.emotions import EMOTIONS, MOODS  # noqa: E402
@@ -65,7 +66,10 @@ def draw(folder: Path) -> list[Path]:
 
 
 def _traces(folder: Path, config: dict, out: Path) -> list[Path]:
-    table = records.load_rollout(folder)
+    names = pq.read_schema(folder / folders.ROLLOUT_FILE).names
+    wanted = ["time", "energy", "dominant", "behaviour"]
+    wanted += [n for n in names if n.startswith(("emotion_", "q_"))]
+    table = pq.read_table(folder / folders.ROLLOUT_FILE, columns=wanted)  # what is drawn
     every = max(1, round(SAMPLE_PERIOD / float(config["task"]["control_timestep"])))
     keep = np.arange(0, table.num_rows, every)
     column = lambda name: table.column(name).to_numpy()[keep]  # noqa: E731

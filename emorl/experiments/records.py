@@ -402,7 +402,7 @@ class RolloutWriter:
     """Buffers one row per control step of each of B runs, and writes each run's rollout
     into its own run folder in crash-safe chunks.
 
-    Rows are columns of (B, chunk_rows, width) buffers, one per `Column`; `append` takes one
+    Rows are columns of (chunk_rows, B, width) buffers, one per `Column`; `append` takes one
     (B, width) array per column key. Each full buffer becomes one part per run,
     `rollout/part-NNNNN.parquet`, and that run's status.json row count is updated. A run is
     closed on its own (`close`): finished, its parts merge into `rollout.parquet`; failed,
@@ -437,10 +437,11 @@ class RolloutWriter:
         n = len(self.folders)
         self.chunk_rows = chunk_rows
         self._buffers = {
-            c.key: np.zeros((n, chunk_rows, *([c.width] if c.suffixes else [])), c.buffer_dtype)
+            c.key: np.zeros((chunk_rows, n, *([c.width] if c.suffixes else [])), c.buffer_dtype)
             for c in self.schemas[0]
         }
-        """Per column group, (B, chunk_rows) or (B, chunk_rows, width) for a vector."""
+        """Per column group, (chunk_rows, B) or (chunk_rows, B, width) for a vector: a step's
+        rows of all runs side by side, written in one contiguous copy."""
         self._buffered = 0
         self._written = np.zeros(n, dtype=np.int64)
         self._parts = 0
@@ -468,7 +469,7 @@ class RolloutWriter:
             self._flush()
         i = self._buffered
         for key, buffer in self._buffers.items():
-            buffer[:, i] = values[key]
+            buffer[i] = values[key]
         self._buffered = i + 1
         if self._buffered == self.chunk_rows:
             self._flush()
@@ -477,7 +478,7 @@ class RolloutWriter:
         """Run `run`'s first n buffered rows as an Arrow table, columns in schema order."""
         arrays = []
         for column in self.schemas[run]:
-            block = self._buffers[column.key][run, :n]
+            block = self._buffers[column.key][:n, run]
             if column.kind == "string":
                 arrays.append(pa.array(column.categories).take(pa.array(block)))
             elif not column.suffixes:

@@ -70,7 +70,8 @@ def batch_key(config: RunConfig) -> tuple:
         for name in path.split("."):
             value = getattr(value, name)
         values.append(value)
-    return (*values, len(choice_names(config.mind)))
+    controller = config.mind.controller
+    return (*values, len(choice_names(controller.control, controller.actions)))
 
 
 class TrialFailed(RuntimeError):

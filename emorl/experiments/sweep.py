@@ -30,9 +30,10 @@ from emorl.world.robots import cores
 
 Backend = Literal["process", "serial", "ray"]
 
-DEFAULT_BATCH_SIZE = 32
-"""Robots per batch: past 32 the loop's cost per robot-step hardly falls (docs/performance.md),
-while smaller batches let the workers share a sweep's trials evenly."""
+DEFAULT_BATCH_SIZE = 64
+"""Robots per batch: the loop's overhead per robot-step falls with the batch, to within a few
+per cent of its value at 128 robots by 64 (docs/performance.md), at about 2.3 MB a robot;
+sweeps smaller than workers x 64 trials are split so every worker has work."""
 
 
 @dataclasses.dataclass(frozen=True)

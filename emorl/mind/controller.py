@@ -152,11 +152,12 @@ class MindStep:
     """(B,) TD error of the latest learning update (NaN when none this step)."""
 
 
-def choice_names(config: MindConfig) -> tuple[str, ...]:
-    """What the robot chooses among: the behaviours, or the primitive actions."""
-    if config.controller.control == "behaviours":
+def choice_names(control: Control, actions: Sequence) -> tuple[str, ...]:
+    """What a robot chooses among: the behaviours, or its primitive actions (a controller's
+    `control` and `actions`)."""
+    if control == "behaviours":
         return BEHAVIOURS
-    return tuple(f"action{i}" for i in range(len(config.controller.actions)))
+    return tuple(f"action{i}" for i in range(len(actions)))
 
 
 class Mind:
@@ -177,7 +178,7 @@ class Mind:
         n = len(configs)
         self.configs, self.dt = list(configs), dt
         c = [cfg.controller for cfg in configs]
-        self.choices = [choice_names(cfg) for cfg in configs]
+        self.choices = [choice_names(x.control, x.actions) for x in c]
         """Per robot, the names of what it chooses among."""
         if len({len(names) for names in self.choices}) > 1:
             raise ValueError(

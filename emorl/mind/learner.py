@@ -270,14 +270,13 @@ class QLearner:
         self._replay_due[robots] += self.replay_rate[robots] * seconds
         count = np.floor(self._replay_due[robots]).astype(np.int64)
         self._replay_due[robots] -= count
-        picks = [
-            self.random.integers(size, n, rows=np.array([robot]))[0]
-            for robot, size, n in zip(robots, stored, count, strict=True)
-        ]
+        # Each robot's replays: `count` uniform draws from its own stream, one per replay.
+        u = self.random.uniform_each(count, robots)
+        picks = np.minimum(np.floor(u * stored[:, None]), stored[:, None] - 1).astype(np.int64)
         for k in range(int(count.max(initial=0))):
             now = np.flatnonzero(count > k)
             who = robots[now]
-            i = np.array([picks[j][k] for j in now])
+            i = picks[now, k]
             self._step(
                 who, self._replay_x[who, i], self._replay_a[who, i], self._replay_r[who, i],
                 self._replay_y[who, i], self._replay_s[who, i],

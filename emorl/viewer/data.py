@@ -17,7 +17,7 @@ import pyarrow as pa
 from emorl.experiments import folders, records
 from emorl.experiments.folders import MODEL_FILE, SWEEP_FILE
 from emorl.experiments.records import RunFolderError
-from emorl.mind.behaviours import BEHAVIOURS
+from emorl.mind.controller import choice_names
 from emorl.world.khepera import lamp_count
 
 EVENT_KINDS = ("decision", "death", "collision", "emotion")
@@ -70,18 +70,11 @@ class Replay:
         start = f"{prefix}_"
         return [key[len(start) :] for key in self.columns if key.startswith(start)]
 
-    def frame_at(self, seconds: float) -> int:
-        """The last frame at or before a simulated time."""
-        index = int(np.searchsorted(self.time, seconds, side="right")) - 1
-        return int(np.clip(index, 0, self.n - 1))
-
 
 def run_choices(config: dict[str, Any]) -> tuple[str, ...]:
-    """What the run's robot chose among, from its config: the behaviours or its actions."""
+    """What the run's robot chose among, from its config.json."""
     controller = config.get("mind", {}).get("controller", {})
-    if controller.get("control", "behaviours") == "behaviours":
-        return BEHAVIOURS
-    return tuple(f"action{i}" for i in range(len(controller.get("actions", ()))))
+    return choice_names(controller.get("control", "behaviours"), controller.get("actions", ()))
 
 
 def _events(columns: dict[str, np.ndarray], dominant: np.ndarray) -> dict[str, np.ndarray]:
