@@ -233,6 +233,7 @@ def main(argv: list[str] | None = None) -> None:
           f"{'loop+rec':>8} | {'ratio':>5}")  # fmt: skip
     ratios = {}
     for n in args.batches:
+        paired(n, 2.0, True, args.threads)  # what a process pays once (imports, first tables)
         rounds = []
         robot_steps = n * round((args.long - args.short) / dt)
         for _ in range(args.repeats):
