@@ -43,8 +43,9 @@ print(kernels.fingerprint(), digest)
 
 
 def main() -> None:
-    print(f"{'forced kernels':<32} | {'fingerprint':<16} | rollout SHA-256 (first 16)")
-    print(f"{'-' * 32} | {'-' * 16} | {'-' * 26}")
+    width = max(len(" ".join(f"{k}={v}" for k, v in c.items())) for c in CHOICES)
+    print(f"{'forced kernels':<{width}} | {'fingerprint':<16} | rollout SHA-256 (first 16)")
+    print(f"{'-' * width} | {'-' * 16} | {'-' * 26}")
     for choice in CHOICES:
         name = " ".join(f"{k}={v}" for k, v in choice.items()) or "(this machine's own)"
         result = subprocess.run(
@@ -54,10 +55,10 @@ def main() -> None:
             text=True,
         )
         if result.returncode != 0:
-            print(f"{name:<32} | failed: {result.stderr.strip().splitlines()[-1:]}")
+            print(f"{name:<{width}} | failed: {result.stderr.strip().splitlines()[-1:]}")
             continue
         fingerprint, digest = result.stdout.split()[-2:]
-        print(f"{name:<32} | {fingerprint:<16} | {digest[:16]}")
+        print(f"{name:<{width}} | {fingerprint:<16} | {digest[:16]}")
 
 
 if __name__ == "__main__":

@@ -48,10 +48,9 @@ def versions() -> str:
     """The libraries and platform the digest was made with (a rollout depends on them)."""
     import mujoco
     import numpy
-    import torch
 
     return (
-        f"mujoco {mujoco.__version__}, numpy {numpy.__version__}, torch {torch.__version__}, "
+        f"mujoco {mujoco.__version__}, numpy {numpy.__version__}, "
         f"python {platform.python_version()}, {platform.system()} {platform.machine()}"
     )
 
