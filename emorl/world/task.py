@@ -28,13 +28,14 @@ from dm_control.rl import control
 from dm_env import specs
 
 from emorl.arrays import NUMPY, Random, per_robot, seed_streams, shared
-from emorl.world.khepera import Arena, KheperaPhysics, load_arena
+from emorl.world.khepera import N_IR, Arena, KheperaPhysics, load_arena
 from emorl.world.sensing import LIGHT_MODELS, InfraRed, Light, LightModelName
 
 SPAWN_ATTEMPTS = 10_000
 """Random poses tried before an arena is declared too full for the robot."""
-NOISE_DRAWS = 24
-"""Uniform numbers per robot per control step: IR gain noise and floor noise, light noise."""
+NOISE_DRAWS = 3 * N_IR
+"""Uniform numbers per robot per control step: each sensor's IR gain noise and floor noise,
+and its light noise."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -330,9 +331,10 @@ class Foraging:
             smell = 1.0 - distance / self.odour_radius[:, None]
             odour = xp.clip(xp.max(xp.where(food.window > 0, smell, 0.0), axis=1), 0.0, None)
         u = xp.asarray(self.random.uniform(NOISE_DRAWS))
+        ir_gain, ir_floor, light_gain = u[:, :N_IR], u[:, N_IR : 2 * N_IR], u[:, 2 * N_IR :]
         return {
-            "ir": self.ir.read(layout.ir_ranges(rows), u[:, 0:8], u[:, 8:16]),
-            "light": self.light.read(signal, u[:, 16:24]),
+            "ir": self.ir.read(layout.ir_ranges(rows), ir_gain, ir_floor),
+            "light": self.light.read(signal, light_gain),
             "wheel_speeds": layout.wheel_speeds(rows),
             "wheel_commands": self.command,
             "energy": self.energy,
