@@ -24,6 +24,8 @@ commands:
   report   the claims report (Markdown, HTML, figures) of a sweep folder
   figures  draw the figures of a run folder, or of every finished trial of a sweep
   view     browse a run or sweep folder in a web viewer (viser)
+  fidelity the simulated Khepera against reference curves: a table and one figure per
+           curve (exit 1 if any row misses)
 
 `emorl COMMAND --help` lists the options of a command."""
 
@@ -104,12 +106,19 @@ def view_command(args: list[str]) -> None:
     view_main(args)
 
 
+def fidelity_command(args: list[str]) -> None:
+    from emorl.world.fidelity import main as fidelity_main
+
+    sys.exit(fidelity_main(args))
+
+
 COMMANDS = {
     "run": run_command,
     "sweep": sweep_command,
     "report": report_command,
     "figures": figures_command,
     "view": view_command,
+    "fidelity": fidelity_command,
 }
 
 

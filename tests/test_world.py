@@ -51,7 +51,7 @@ def _assert_passes(rig: fidelity.Rig, check: fidelity.Check) -> None:
     result = fidelity.measure(check, rig)
     assert result.passed, (
         f"{check.name}: simulated {fidelity.format_value(result.values)}, "
-        f"allowed {check.low:g}..{check.high:g} ({check.source})"
+        f"allowed {result.low:g}..{result.high:g} ({check.source})"
     )
 
 
@@ -73,11 +73,35 @@ def test_ir_curve_against_khepera_simulator(rig, check):
     _assert_passes(rig, check)
 
 
-LIGHT_MANOEUVRES = {m for m in fidelity.MANOEUVRES if m.startswith("light")} - {"light_simulator"}
+@pytest.mark.parametrize("check", _rows("ir_bearing"), ids=lambda c: c.name)
+def test_ir_sees_a_lamp_at_every_bearing(rig, check):
+    _assert_passes(rig, check)
+
+
+@pytest.mark.parametrize("check", _rows("ir_incidence"), ids=lambda c: c.name)
+def test_ir_falls_off_as_the_cosine_of_incidence(rig, check):
+    _assert_passes(rig, check)
+
+
+LIGHT_MANOEUVRES = {m for m in fidelity.MANOEUVRES if m.startswith("light")} - {
+    "light_simulator",
+    "light_50w",
+    "light_angle",
+}
 
 
 @pytest.mark.parametrize("check", _rows(*LIGHT_MANOEUVRES), ids=lambda c: c.name)
 def test_light_proxy_monotone_bright_dark_and_occluded(rig, check):
+    _assert_passes(rig, check)
+
+
+@pytest.mark.parametrize("check", _rows("light_50w"), ids=lambda c: c.name)
+def test_light_on_axis_against_the_khepera_ii_table(rig, check):
+    _assert_passes(rig, check)
+
+
+@pytest.mark.parametrize("check", _rows("light_angle"), ids=lambda c: c.name)
+def test_light_off_axis_as_the_khepera_simulator(rig, check):
     _assert_passes(rig, check)
 
 
@@ -86,10 +110,48 @@ def test_light_khepera_simulator_formula(rig, check):
     _assert_passes(rig, check)
 
 
+@pytest.mark.parametrize("check", _rows("penumbra"), ids=lambda c: c.name)
+def test_a_wall_end_casts_a_penumbra(rig, check):
+    _assert_passes(rig, check)
+
+
+@pytest.mark.parametrize("check", _rows("stall"), ids=lambda c: c.name)
+def test_stalled_wheel_encoders_do_not_creep(rig, check):
+    _assert_passes(rig, check)
+
+
+@pytest.mark.parametrize(
+    "check", _rows("wall_depth", "wall_tilt", "wall_reverse"), ids=lambda c: c.name
+)
+def test_a_wall_holds_the_robot_and_lets_it_back_off(rig, check):
+    _assert_passes(rig, check)
+
+
 def test_fidelity_table_covers_every_target():
     manoeuvres = {c.manoeuvre for c in fidelity.table()}
     assert manoeuvres == set(fidelity.MANOEUVRES)
     assert len(_rows("straight")) == len(_rows("spin")) == 2 * len(fidelity.COMMANDS)
+    assert len(_rows("ir_bearing")) == 360 // fidelity.IR_BEARING_STEP
+
+
+def test_every_curve_is_drawn_from_table_rows():
+    """The figures come from the table: each curve has rows, each row's curve exists."""
+    keys = [curve.key for curve in fidelity.CURVES]
+    assert len(set(keys)) == len(keys)
+    named = {c.curve for c in fidelity.table()} - {""}
+    assert named == set(keys)
+    names = [c.name for c in fidelity.table()]
+    assert len(set(names)) == len(names)
+
+
+def test_a_derived_reference_is_measured_on_the_same_rig(rig):
+    """Incidence and off-axis rows hold the reading to the simulated head-on one."""
+    check = next(c for c in fidelity.table() if c.basis is not None and c.scale < 1.0)
+    manoeuvre, argument = check.basis
+    basis = fidelity.MANOEUVRES[manoeuvre](rig, argument)[0]
+    result = fidelity.measure(check, rig)
+    assert result.target == pytest.approx(check.target + check.scale * basis)
+    assert result.low < result.target < result.high
 
 
 # --- Stability --------------------------------------------------------------------------
