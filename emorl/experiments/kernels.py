@@ -7,7 +7,10 @@ numpy's transcendental functions (`exp`, `tanh`, `sin`, `atan2`, ...), whose SIM
 numpy picks for the CPU's features (AVX2, AVX512), and MuJoCo's own arithmetic.
 
 `fingerprint()` runs each kind of operation the simulation does on fixed inputs, and a few
-MuJoCo steps of the bundled arena, and hashes the resulting bits. Two machines with the same
+MuJoCo steps of a fixed probe scene (a wheeled body driving into a wall: contacts, friction,
+servos, rangefinders, the arena's integrator), and hashes the resulting bits. The probe is
+its own MJCF, not the bundled arena, so that editing the robot or the arena changes the
+rollout's bytes but not the machine's fingerprint. Two machines with the same
 fingerprint (and the same library versions) round alike, so the same seed gives them the
 same rollout; different fingerprints say why a rollout's bytes differ before anyone looks
 for a bug.
@@ -26,7 +29,40 @@ PROBE_SEED = 20_260_101
 PROBE_SIZE = 64
 """Inputs per probe: enough that two kernels that round differently differ somewhere."""
 PROBE_STEPS = 200
-"""MuJoCo steps of the arena in the physics probe (contacts, solver, rangefinders)."""
+"""MuJoCo steps of the physics probe (contacts, solver, rangefinders)."""
+PROBE_XML = """
+<mujoco>
+  <option timestep="0.002" integrator="implicitfast" impratio="10"/>
+  <worldbody>
+    <geom type="plane" size="1 1 0.01"/>
+    <geom type="box" size="0.01 0.5 0.025" pos="0.065 0 0.025"/>
+    <body pos="0 0 0.0075">
+      <freejoint/>
+      <geom type="cylinder" size="0.0275 0.015" pos="0 0 0.0105" mass="0.058"/>
+      <geom type="sphere" size="0.003" pos="0.02 0 -0.0045" condim="1" priority="1"/>
+      <geom type="sphere" size="0.003" pos="-0.02 0 -0.0045" condim="1" priority="1"/>
+      <site name="ray" pos="0.0245 0 0.007" zaxis="1 0.2 0"/>
+      <body name="left" pos="0 0.0265 0">
+        <joint name="left" type="hinge" axis="0 1 0" armature="2e-6"/>
+        <geom type="cylinder" size="0.0075 0.0005" euler="90 0 0" mass="0.004"/>
+      </body>
+      <body name="right" pos="0 -0.0265 0">
+        <joint name="right" type="hinge" axis="0 1 0" armature="2e-6"/>
+        <geom type="cylinder" size="0.0075 0.0005" euler="90 0 0" mass="0.004"/>
+      </body>
+    </body>
+  </worldbody>
+  <actuator>
+    <velocity joint="left" gear="0.9375" kv="2.5e-4" ctrlrange="-10 10"/>
+    <velocity joint="right" gear="0.9375" kv="2.5e-4" ctrlrange="-10 10"/>
+  </actuator>
+  <sensor>
+    <rangefinder site="ray" data="dist dir normal"/>
+    <touch site="ray"/>
+  </sensor>
+</mujoco>
+"""
+"""The physics probe: a two-wheeled body like the Khepera, a floor and a wall it drives into."""
 SIMD_LEVELS = ("AVX512_SPR", "AVX512_ICL", "X86_V4", "X86_V3", "X86_V2", "ASIMD", "SVE")
 """numpy's CPU feature groups that pick its SIMD kernels (`NPY_DISABLE_CPU_FEATURES` takes
 these names)."""
@@ -58,13 +94,9 @@ def _numpy_probes(rng: np.random.RandomState) -> list[np.ndarray]:
 
 
 def _mujoco_probe(rng: np.random.RandomState) -> np.ndarray:
-    """The bundled arena's state and readings after random wheel commands."""
-    from emorl.world.khepera import ARENA_XML
-
-    model = mujoco.MjModel.from_xml_path(str(ARENA_XML))
+    """The probe scene's state and readings after random wheel commands."""
+    model = mujoco.MjModel.from_xml_string(PROBE_XML)
     data = mujoco.MjData(model)
-    mujoco.mj_resetDataKeyframe(model, data, 0)
-    data.qpos[:2] = -0.2, -0.3
     for command in rng.uniform(-10.0, 10.0, (PROBE_STEPS // 10, 2)):
         data.ctrl[:2] = command
         mujoco.mj_step(model, data, 10)
