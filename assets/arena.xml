@@ -6,14 +6,20 @@
   Geom groups: 0 = floor and walls, 1 = lamps, 2 and 3 = the robot's visual and
   collision geoms. Light-occlusion rays see groups 0 and 1 only. Lamps are named
   lamp0, lamp1, ...; each has a solid cylinder geom (the robot bumps into it) and a
-  light (the food's glow), whose position, intensity (diffuse) and attenuation the
-  light proxy reads. emorl adds one contact sensor per wall and lamp (the chassis
-  touching it) when it loads this file, so that every reading is a sensor.
+  light (the food's glow), whose position, intensity (diffuse), attenuation and
+  state (active: the task switches it off when the lamp empties, and a lamp set
+  active="false" here never feeds) the light proxy reads. The robot's shell has
+  friction priority, so walls and lamps give no friction of their own. emorl adds
+  one contact sensor per wall and lamp (the chassis touching it) when it loads this
+  file, so that every reading is a sensor.
 -->
 <mujoco model="emorl arena">
   <include file="khepera.xml"/>
 
-  <option timestep="0.002" integrator="implicitfast"/>
+  <!-- impratio 10: frictional constraints ten times stiffer than normal ones, so that a wheel
+       pressed against a wall by a stalled body does not creep (its encoder reads < 0.05 of
+       the command; 0.13-0.21 at the default 1). MuJoCo Warp has impratio but no noslip. -->
+  <option timestep="0.002" integrator="implicitfast" impratio="10"/>
 
   <visual>
     <global offwidth="1280" offheight="960"/>
@@ -21,11 +27,11 @@
 
   <default>
     <default class="wall">
-      <geom type="box" group="0" rgba="0.75 0.7 0.6 1" friction="0.4 0.005 0.0001"/>
+      <geom type="box" group="0" rgba="0.75 0.7 0.6 1"/>
     </default>
     <default class="lamp">
       <geom type="cylinder" size="0.017 0.03" pos="0 0 0.03" group="1"
-            rgba="1 0.85 0.3 1" friction="0.4 0.005 0.0001"/>
+            rgba="1 0.85 0.3 1"/>
       <!-- intensity = diffuse; attenuation = constant, linear (1/m), quadratic (1/m^2). -->
       <light pos="0 0 0.0145" diffuse="1 1 1" attenuation="1 0 40" castshadow="false"
              directional="false"/>
@@ -41,7 +47,7 @@
   <worldbody>
     <light name="sky" pos="0 0 2" dir="0 0 -1" diffuse="0.6 0.6 0.6" directional="true"/>
     <geom name="floor" type="plane" size="0.6 0.6 0.01" material="floor" group="0"
-          friction="1.0 0.005 0.0001"/>
+          friction="1.0"/>
 
     <!-- Outer walls: 1000 mm x 1000 mm inside, 50 mm tall (IR sensors sit at 14.5 mm). -->
     <geom name="wall_north" class="wall" pos="0 0.51 0.025" size="0.52 0.01 0.025"/>

@@ -2,7 +2,7 @@
   Khepera I, the robot only (the scene includes it: see arena.xml).
 
   Units: SI (m, kg, s). docs/khepera.md gives the source of each number and the
-  fidelity it reaches (tools/fidelity.py). Every tunable number of
+  fidelity it reaches (emorl fidelity). Every tunable number of
   the body lives here; emorl reads the <custom> tables and noise levels from the
   compiled model, so tuning the robot means editing this file and nothing else.
 
@@ -24,18 +24,23 @@
           <geom group="2" contype="0" conaffinity="0" mass="0" rgba="0.15 0.45 0.2 1"/>
         </default>
         <default class="chassis_collision">
-          <geom group="3" mass="0.058" friction="0.3 0.005 0.0001"/>
+          <!-- priority 1: the shell's own friction governs its contacts with walls and lamps
+               (MuJoCo takes the larger of two frictions unless one geom has priority). -->
+          <geom group="3" mass="0.058" friction="0.3" priority="1"/>
         </default>
       </default>
       <default class="wheel">
-        <!-- Rubber tyres: high friction. Armature keeps the tiny wheels stable. -->
-        <geom type="cylinder" size="0.0075 0.0015" euler="90 0 0"/>
+        <!-- Rubber tyres: high friction, on a narrow (1 mm) contact line: a wide tyre scrubs
+             in a spin once friction is stiff (impratio in the scene). Armature keeps the tiny
+             wheels stable. -->
+        <geom type="cylinder" size="0.0075 0.0005" euler="90 0 0"/>
         <joint type="hinge" axis="0 1 0" armature="2e-6" damping="1e-7"/>
         <default class="wheel_visual">
           <geom group="2" contype="0" conaffinity="0" mass="0" rgba="0.1 0.1 0.1 1"/>
         </default>
         <default class="wheel_collision">
-          <geom group="3" mass="0.004" friction="1.0 0.005 0.0001"/>
+          <!-- Sliding friction only: at condim 3 MuJoCo ignores torsional and rolling. -->
+          <geom group="3" mass="0.004" friction="1.0"/>
         </default>
       </default>
       <default class="caster">
@@ -54,7 +59,8 @@
         <site type="box" size="0.002 0.003 0.002" rgba="0.9 0.2 0.2 1" group="4"/>
       </default>
       <default class="ray">
-        <!-- Side rays that give each IR sensor its aperture (+-15 degrees). -->
+        <!-- The rays of each IR sensor's aperture: emorl adds one site (irN_rayK) and one
+             rangefinder per angle of `ir_ray_angles` when it loads the model. -->
         <site type="sphere" size="0.0005" rgba="0.9 0.5 0.5 0.5" group="5"/>
       </default>
       <default class="wheel_motor">
@@ -72,24 +78,43 @@
          piecewise linear, Khepera Simulator curve for a flat wall head on. -->
     <numeric name="ir_table_distance" data="0.0 0.020 0.030 0.040 0.050 0.060"/>
     <numeric name="ir_table_counts" data="1023 1023 770 280 40 0"/>
-    <!-- Weight of each ray (centre, left, right) in the sensor reading. -->
-    <numeric name="ir_ray_weights" data="0.5 0.25 0.25"/>
+    <!-- The aperture: each sensor casts one ray per angle (deg from its axis, in the plane
+         of the floor), out to +-50 deg: a field of view of about 100-120 deg (a Khepera
+         course sheet gives "about 120"; wider rays of the side sensors would hit the wheels).
+         A ray reads the table at its hit's distance along the sensor axis times its
+         Lambertian factor, the cosine of its incidence over a head-on wall's (so a flat
+         wall head on reads the table on every ray). -->
+    <numeric name="ir_ray_angles" data="-50 -25 0 25 50"/>
+    <!-- Weight of each ray in the reading (sum 1): a main lobe on the axis and weak side
+         lobes, enough to see an object 10 mm off the rim at any bearing (>= 20 counts)
+         while a wall at incidence phi reads cos(phi) of its head-on counts within 15 %. -->
+    <numeric name="ir_ray_weights" data="0.025 0.015 0.92 0.015 0.025"/>
     <!-- Uniform multiplicative noise (+-10 %); readings below the floor are replaced by
          uniform noise 0..floor, as in the Khepera Simulator. -->
     <numeric name="ir_noise" data="0.10"/>
     <numeric name="ir_noise_floor" data="6"/>
-    <!-- Ambient light: irradiance (lamp intensity * cos / attenuation) -> counts.
-         500 = dark, 50 = brightest (touching a lamp). -->
-    <numeric name="light_table_irradiance" data="0.0 0.03 0.1 0.2 0.5 0.9"/>
-    <numeric name="light_table_counts" data="500 485 430 330 180 50"/>
+    <!-- Ambient light, on axis: irradiance of a lamp (intensity / attenuation at distance d)
+         -> counts, 500 = dark, 50 = brightest. The points are the Khepera II 50 W table at
+         d = 900, 750, 550, 400, 200, 100, 75 mm (docs/reference/khepera.md) through the
+         lamps' attenuation 1 + 40 d^2, and 50 at 20 mm (touching a lamp). -->
+    <numeric name="light_table_irradiance"
+             data="0.0 0.02994 0.04255 0.07634 0.13514 0.38462 0.71429 0.81633 0.98425"/>
+    <numeric name="light_table_counts" data="500 450 425 400 375 250 100 75 50"/>
+    <!-- The light sensor's field of view: a lamp at angle theta from the axis lowers the
+         reading by cos(factor * theta) of its on-axis drop, and not at all beyond the
+         half-angle (deg): the Khepera Simulator's cos(1.5 theta), cut at 60 deg. -->
+    <numeric name="light_field_of_view" data="60 1.5"/>
     <!-- Uniform multiplicative noise on light counts (+-5 %). -->
     <numeric name="light_noise" data="0.05"/>
-    <!-- Khepera Simulator light formula, for comparison runs:
-         range (m), half-angle (deg), angle factor, depth (counts), dark, bright. -->
-    <numeric name="light_simulator" data="0.25 60 1.5 450 500 50"/>
+    <!-- Khepera Simulator light formula, for comparison runs: range (m), depth (counts),
+         dark, bright (its field of view is light_field_of_view). -->
+    <numeric name="light_simulator" data="0.25 450 500 50"/>
     <!-- Spacing (m) of the grid on which each lamp's shadows are cast once, by MuJoCo's ray
          casts in the plane of the light sensors; the proxy interpolates between its points. -->
     <numeric name="light_shadow_grid" data="0.002"/>
+    <!-- Occlusion rays per grid point, spread across the lamp's disc: a lamp is an area
+         source, so a wall's end casts a penumbra (soft shadows). -->
+    <numeric name="light_shadow_rays" data="7"/>
   </custom>
 
   <worldbody>
@@ -101,10 +126,10 @@
            normal forces on the body (pain), not those of the casters on the floor. -->
       <site name="bumper" type="cylinder" size="0.0285 0.0155" pos="0 0 0.0105" group="5"
             rgba="1 1 0 0.1"/>
-      <geom name="caster_front" class="caster_collision" pos="0.02 0 -0.0042"/>
-      <geom name="caster_rear" class="caster_collision" pos="-0.02 0 -0.0042"/>
-      <geom class="caster_visual" pos="0.02 0 -0.0042"/>
-      <geom class="caster_visual" pos="-0.02 0 -0.0042"/>
+      <geom name="caster_front" class="caster_collision" pos="0.02 0 -0.0045"/>
+      <geom name="caster_rear" class="caster_collision" pos="-0.02 0 -0.0045"/>
+      <geom class="caster_visual" pos="0.02 0 -0.0045"/>
+      <geom class="caster_visual" pos="-0.02 0 -0.0045"/>
       <body name="left_wheel" pos="0 0.0265 0">
         <joint name="left_wheel" class="wheel"/>
         <geom name="left_wheel" class="wheel_collision"/>
@@ -116,29 +141,13 @@
         <geom class="wheel_visual"/>
       </body>
       <site name="ir0" class="sensor" pos="0.0095 0.0230 0.007" zaxis="0.0000 1.0000 0"/>
-      <site name="ir0_left" class="ray" pos="0.0095 0.0230 0.007" zaxis="-0.2588 0.9659 0"/>
-      <site name="ir0_right" class="ray" pos="0.0095 0.0230 0.007" zaxis="0.2588 0.9659 0"/>
       <site name="ir1" class="sensor" pos="0.0180 0.0175 0.007" zaxis="0.7071 0.7071 0"/>
-      <site name="ir1_left" class="ray" pos="0.0180 0.0175 0.007" zaxis="0.5000 0.8660 0"/>
-      <site name="ir1_right" class="ray" pos="0.0180 0.0175 0.007" zaxis="0.8660 0.5000 0"/>
       <site name="ir2" class="sensor" pos="0.0245 0.0055 0.007" zaxis="1.0000 0.0000 0"/>
-      <site name="ir2_left" class="ray" pos="0.0245 0.0055 0.007" zaxis="0.9659 0.2588 0"/>
-      <site name="ir2_right" class="ray" pos="0.0245 0.0055 0.007" zaxis="0.9659 -0.2588 0"/>
       <site name="ir3" class="sensor" pos="0.0245 -0.0055 0.007" zaxis="1.0000 0.0000 0"/>
-      <site name="ir3_left" class="ray" pos="0.0245 -0.0055 0.007" zaxis="0.9659 0.2588 0"/>
-      <site name="ir3_right" class="ray" pos="0.0245 -0.0055 0.007" zaxis="0.9659 -0.2588 0"/>
       <site name="ir4" class="sensor" pos="0.0180 -0.0175 0.007" zaxis="0.7071 -0.7071 0"/>
-      <site name="ir4_left" class="ray" pos="0.0180 -0.0175 0.007" zaxis="0.8660 -0.5000 0"/>
-      <site name="ir4_right" class="ray" pos="0.0180 -0.0175 0.007" zaxis="0.5000 -0.8660 0"/>
       <site name="ir5" class="sensor" pos="0.0095 -0.0230 0.007" zaxis="0.0000 -1.0000 0"/>
-      <site name="ir5_left" class="ray" pos="0.0095 -0.0230 0.007" zaxis="0.2588 -0.9659 0"/>
-      <site name="ir5_right" class="ray" pos="0.0095 -0.0230 0.007" zaxis="-0.2588 -0.9659 0"/>
       <site name="ir6" class="sensor" pos="-0.0230 -0.0095 0.007" zaxis="-1.0000 0.0000 0"/>
-      <site name="ir6_left" class="ray" pos="-0.0230 -0.0095 0.007" zaxis="-0.9659 -0.2588 0"/>
-      <site name="ir6_right" class="ray" pos="-0.0230 -0.0095 0.007" zaxis="-0.9659 0.2588 0"/>
       <site name="ir7" class="sensor" pos="-0.0230 0.0095 0.007" zaxis="-1.0000 0.0000 0"/>
-      <site name="ir7_left" class="ray" pos="-0.0230 0.0095 0.007" zaxis="-0.9659 -0.2588 0"/>
-      <site name="ir7_right" class="ray" pos="-0.0230 0.0095 0.007" zaxis="-0.9659 0.2588 0"/>
     </body>
   </worldbody>
 
@@ -151,30 +160,6 @@
     <touch name="bumper" site="bumper"/>
     <jointvel name="left_wheel" joint="left_wheel"/>
     <jointvel name="right_wheel" joint="right_wheel"/>
-    <rangefinder name="ir0" site="ir0"/>
-    <rangefinder name="ir0_left" site="ir0_left"/>
-    <rangefinder name="ir0_right" site="ir0_right"/>
-    <rangefinder name="ir1" site="ir1"/>
-    <rangefinder name="ir1_left" site="ir1_left"/>
-    <rangefinder name="ir1_right" site="ir1_right"/>
-    <rangefinder name="ir2" site="ir2"/>
-    <rangefinder name="ir2_left" site="ir2_left"/>
-    <rangefinder name="ir2_right" site="ir2_right"/>
-    <rangefinder name="ir3" site="ir3"/>
-    <rangefinder name="ir3_left" site="ir3_left"/>
-    <rangefinder name="ir3_right" site="ir3_right"/>
-    <rangefinder name="ir4" site="ir4"/>
-    <rangefinder name="ir4_left" site="ir4_left"/>
-    <rangefinder name="ir4_right" site="ir4_right"/>
-    <rangefinder name="ir5" site="ir5"/>
-    <rangefinder name="ir5_left" site="ir5_left"/>
-    <rangefinder name="ir5_right" site="ir5_right"/>
-    <rangefinder name="ir6" site="ir6"/>
-    <rangefinder name="ir6_left" site="ir6_left"/>
-    <rangefinder name="ir6_right" site="ir6_right"/>
-    <rangefinder name="ir7" site="ir7"/>
-    <rangefinder name="ir7_left" site="ir7_left"/>
-    <rangefinder name="ir7_right" site="ir7_right"/>
     <!-- Where the robot is and where each light sensor looks: MuJoCo has no light sensor,
          so the emitted-light proxy reads these frames (evaluated once per control step, in
          C, like every reading here). -->

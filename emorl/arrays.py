@@ -22,10 +22,11 @@ from typing import Any
 
 import numpy as np
 
-STREAMS = ("world", "mind", "learner")
+STREAMS = ("world", "mind", "learner", "body")
 """A trial's random streams, spawned in this order from one `numpy.random.SeedSequence`:
-the world's (sensor noise, random poses), the mind's (behaviour selection) and the
-learner's (initial weights, replay draws)."""
+the world's (sensor noise, random poses), the mind's (behaviour selection), the learner's
+(initial weights, replay draws) and the body's (domain randomisation). A stream's numbers
+depend only on its place in this order, so a stream added at the end changes no other."""
 
 _GOLDEN = np.uint64(0x9E37_79B9_7F4A_7C15)
 """SplitMix64's Weyl increment (2**64 / golden ratio)."""

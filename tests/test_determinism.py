@@ -44,6 +44,7 @@ COMPANIONS = (
     {"seed": 5, "mind.controller.control": "actions"},
     {"seed": 6, "mind.learner.discount_seconds": 10.0, "mind.learner.initial_value": 10.0},
     {"seed": 8, "mind.emotions.hormone_gain": 0.0, "mind.controller.reward": "sensation"},
+    {"seed": 9, "task.randomise.enabled": True},
 )
 """Trials of other conditions that share the batch with the pinned one."""
 

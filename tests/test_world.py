@@ -226,7 +226,7 @@ def _rear_level(env, lamp: int) -> float:
     rules = env.task.rules
     light = Light(env.physics.arena, CONFIG.light_model)
     positions, axes = env.physics.sensor_frames()
-    contributions = light.contributions(positions[None], axes[None], rules.food.lit)
+    contributions = light.contributions(positions[None], axes[None], env.physics.lit)
     return float(light.level(light.counts(contributions[0, lamp, rules.rear])).max())
 
 
@@ -315,6 +315,44 @@ def test_empty_lamp_goes_dark_and_relights_after_refill_time():
     assert rules.food.energy[0, 0] == CONFIG.lamp_capacity
 
 
+def test_a_lamp_s_state_is_its_mjcf_light_s_active_flag():
+    """An emptied lamp switches its own light off (in that robot's model only), and a lamp
+    whose light the MJCF turns off is dark and gives no food."""
+    env = _env()
+    physics, rules = env.physics, env.task.rules
+    light = physics.arena.layout.lamp_lights[0]
+    assert physics.model.light_active[light]
+    rules.food.energy[0, 0] = 0.0
+    env.step([0.0, 0.0])
+    assert not physics.model.light_active[light]
+    assert physics.arena.model.light_active[light]  # the shared arena model is untouched
+    robots = Robots(physics.arena, 2, CONFIG.substeps(physics.arena.model.opt.timestep))
+    robots.set_lamps(np.array([[False, True, True], [True, True, True]]))
+    assert [bool(m.light_active[light]) for m in robots.models] == [False, True]
+
+
+def test_a_lamp_the_mjcf_switches_off_is_dark_and_never_feeds(tmp_path):
+    for asset in ARENA_XML.parent.glob("*.xml"):
+        shutil.copy(asset, tmp_path)
+    arena_file = tmp_path / ARENA_XML.name
+    text = arena_file.read_text()
+    assert '<light name="lamp0"/>' in text, "the edit changed nothing: no test"
+    arena_file.write_text(
+        text.replace('<light name="lamp0"/>', '<light name="lamp0" active="false"/>')
+    )
+    env = make_environment(TaskConfig(model=str(arena_file)), seed=0)
+    env.reset()
+    front = fidelity.LIGHT_SENSOR
+    target = env.physics.arena.lamp_positions()[0]
+    fidelity.place_sensor(env.physics, front, target, REFILL_DISTANCE, fidelity.LIGHT_BEARING)
+    obs = env.step([0.0, 0.0]).observation
+    assert obs["lamps_lit"][0] == 0.0
+    assert obs["light"][front] >= fidelity.LIGHT_DARK - fidelity.LIGHT_TOLERANCE
+    _park(env.physics, 0, facing=True)
+    bumped = any(env.step([2.0, 2.0]).observation["bump"][0] for _ in range(STEPS_PER_SECOND))
+    assert bumped and env.task.rules.food.window[0, 0] == 0  # touched, but no food released
+
+
 def test_full_speed_drains_more_than_idle_by_the_configured_amount():
     env = _env()
     env.physics.place_robot(*fidelity.OPEN_FLOOR, 0.0)
@@ -382,13 +420,17 @@ def test_malformed_mjcf_is_a_model_error(tmp_path):
 @pytest.mark.parametrize(
     ("removed", "part"),
     [
-        (('<site name="ir3_left"', '<rangefinder name="ir3_left"'), "sensor 'ir3_left'"),
-        (('<site name="ir3_left"',), "'ir3_left'"),  # its sensor now names nothing: compile error
-        (('<rangefinder name="ir5"',), "sensor 'ir5'"),
+        (
+            ('<site name="ir3"', '<framepos name="light3_pos"', '<framezaxis name="light3_axis"'),
+            "IR sensor site 'ir3'",
+        ),
+        (('<site name="ir3"',), "'ir3'"),  # its frame sensors now name nothing: compile error
+        (('<framepos name="light5_pos"',), "sensor 'light5_pos'"),
         (('<velocity name="left"',), "wheel actuator 'left'"),
         (('<numeric name="ir_noise"',), "numeric> 'ir_noise'"),
+        (('<numeric name="ir_ray_angles"',), "numeric> 'ir_ray_angles'"),
     ],
-    ids=["site", "site only", "sensor", "actuator", "numeric"],
+    ids=["site", "site only", "sensor", "actuator", "numeric", "ray angles"],
 )
 def test_model_lacking_a_part_is_a_model_error(tmp_path, removed, part):
     for asset in ARENA_XML.parent.glob("*.xml"):
@@ -402,6 +444,27 @@ def test_model_lacking_a_part_is_a_model_error(tmp_path, removed, part):
     with pytest.raises(ModelError) as err:
         load_physics(path)
     _one_line_naming(err, path, part)
+
+
+@pytest.mark.parametrize(
+    ("edit", "problem"),
+    [
+        (('data="-50 -25 0 25 50"', 'data="-70 -35 0 35 70"'), "hits the robot's own geom"),
+        (('data="0.025 0.015 0.92', 'data="0.5 0.015 0.92'), "summing to 1"),
+    ],
+    ids=["rays hit a wheel", "weights"],
+)
+def test_bad_ir_aperture_is_a_model_error(tmp_path, edit, problem):
+    for asset in ARENA_XML.parent.glob("*.xml"):
+        shutil.copy(asset, tmp_path)
+    robot = tmp_path / "khepera.xml"
+    text = robot.read_text()
+    assert edit[0] in text, "the edit changed nothing: no test"
+    robot.write_text(text.replace(*edit))
+    path = tmp_path / ARENA_XML.name
+    with pytest.raises(ModelError) as err:
+        load_physics(path)
+    _one_line_naming(err, path, problem)
 
 
 def test_out_of_range_action_is_clipped_to_ctrlrange():

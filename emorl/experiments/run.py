@@ -13,6 +13,7 @@ finite is closed as failed with its error; the rest of its batch goes on, unaffe
 
 from __future__ import annotations
 
+import dataclasses
 import datetime
 import importlib.metadata
 import platform
@@ -36,6 +37,7 @@ from emorl.mind.sensations import SENSATIONS, BodyRanges
 from emorl.world.khepera import Arena, load_arena
 from emorl.world.robots import Robots
 from emorl.world.task import Foraging, world_random
+from emorl.world.variation import draw_body
 
 PROGRESS_EVERY = 250
 """Control steps between progress reports (5 s simulated): cheap and still lively."""
@@ -102,6 +104,9 @@ def metadata(config: RunConfig, arena: Arena, batch: int, position: int) -> dict
         "sensations": list(SENSATIONS),
         "batch_size": batch,
         "batch_position": position,
+        "body": dataclasses.asdict(draw_body(config.task.randomise, config.seed)),
+        "body_about": "factors on the MJCF's masses, tyre friction, servo gain and each IR and"
+        " light sensor's gain (all 1 unless task.randomise.enabled)",
     }
 
 
@@ -140,7 +145,7 @@ def rollout_row(
         "odour": obs["odour"],
         "contact_force": obs["contact_force"],
         "bump": obs["bump"] > 0.0,
-        "lamp_lit": food.lit,
+        "lamp_lit": obs["lamps_lit"] > 0.0,
         "lamp_energy": food.energy,
         "lamp_window": food.window * rules.dt,
         "deaths": counters.deaths,
@@ -231,8 +236,10 @@ class Batch:
         self.configs, self.folders = configs, trial_folders
         seeds = [c.seed for c in configs]
         first = configs[0]
-        self.robots = Robots(arena, len(configs), substeps, threads)
-        self.rules = Foraging(arena, [c.task for c in configs], world_random(seeds))
+        bodies = [draw_body(c.task.randomise, c.seed) for c in configs]
+        self.robots = Robots(arena, len(configs), substeps, threads, bodies)
+        tasks = [c.task for c in configs]
+        self.rules = Foraging(arena, tasks, world_random(seeds), bodies=bodies)
         self.obs = self.rules.reset(self.robots)
         self.mind = Mind(
             [c.mind for c in configs], body_ranges(self.rules), self.rules.sensor_angles,

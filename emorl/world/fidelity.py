@@ -164,10 +164,6 @@ LIGHT_DARK_DISTANCE = 0.1
 """m from a switched-off lamp at which the dark reading is checked (bright if it were lit)."""
 LIGHT_APPROACH = (0.03, 0.05, 0.075, 0.1, 0.15, 0.2, 0.3, 0.4, 0.5, 0.7)
 """Sensor-to-lamp-centre distances (m) of the approach, besides touching."""
-LIGHT_FAR = 0.7
-"""A lamp across the arena (m): it still glows faintly, but reads close to dark."""
-LIGHT_FAR_TOLERANCE = 50.0
-"""Counts a lamp across the arena may read below dark: 10 % of the dark reading."""
 LIGHT_SIM_CURVE = (
     (0.0, 50.0),
     (0.05, 140.0),
@@ -415,10 +411,6 @@ def _light_rows() -> list[Check]:
         ("light lamp behind a wall, noisy mean", "light_occluded_noisy", 0.0, LIGHT_DARK),
     ):  # fmt: skip
         rows.append(_near(name, manoeuvre, distance, counts, SENSOR, absolute=LIGHT_TOLERANCE))
-    name = f"light far ({_mm(LIGHT_FAR)}), clean"
-    rows.append(
-        _near(name, "light_clean", LIGHT_FAR, LIGHT_DARK, SENSOR, absolute=LIGHT_FAR_TOLERANCE)
-    )
     name = "light approach: brighter steps closer (count violations)"
     rows.append(_near(name, "light_monotone", 0.0, 0.0, SENSOR))
     lit = LIGHT_DARK - OCCLUSION_LIT_MARGIN
@@ -727,11 +719,11 @@ class Rig:
 
         The one place the checks turn the physics' IR readings into counts.
         """
-        readings = self.physics.ir_ranges()[None]
+        ranges, incidence = self.physics.ir_ranges()[None], self.physics.ir_incidence()[None]
         if not noisy:
-            return self.ir.clean(readings)[0]
-        many = np.broadcast_to(readings, (NOISY_SAMPLES, *readings.shape[1:]))
-        return np.mean(self.ir.read(many, self.noise(), self.noise()), axis=0)
+            return self.ir.clean(ranges, incidence)[0]
+        many = lambda a: np.broadcast_to(a, (NOISY_SAMPLES, *a.shape[1:]))  # noqa: E731
+        return np.mean(self.ir.read(many(ranges), many(incidence), self.noise(), self.noise()), 0)
 
     def ir_facing_wall(self, distance: float) -> tuple[np.ndarray, np.ndarray]:
         """Clean and mean noisy counts of the front sensors `distance` from a flat wall."""

@@ -13,6 +13,7 @@ for any number of rows at once; no code outside this module indexes raw MuJoCo a
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 import functools
 import hashlib
@@ -38,8 +39,18 @@ VISIBLE_GROUPS = (WALL_GROUP, LAMP_GROUP, VISUAL_GROUP)
 """Geom groups the viewer draws (what MuJoCo's own viewer shows by default)."""
 
 N_IR = 8
-RAY_SUFFIXES = ("", "_left", "_right")
-"""Each IR sensor is a centre ray plus two side rays (its aperture)."""
+RAY_INFIX = "_ray"
+"""The rays of sensor irN are sites and rangefinders irN_ray0, irN_ray1, ... (`instrument`
+adds them, one per angle of the MJCF's `ir_ray_angles`)."""
+RAY_DATA = (
+    mj.mjtRayDataField.mjRAYDATA_DIST,
+    mj.mjtRayDataField.mjRAYDATA_DIR,
+    mj.mjtRayDataField.mjRAYDATA_NORMAL,
+)
+"""What each ray's rangefinder reports, in this order: the distance (1), the ray's world
+direction (3) and the hit's surface normal (3, zero where it hits nothing)."""
+RAY_CLASS = "ray"
+"""The MJCF defaults class of the ray sites (how a viewer draws them)."""
 HOME_KEY = "home"
 """The keyframe of the robot at rest: poses are this keyframe moved and turned."""
 TOUCH_PREFIX = "touch_"
@@ -48,14 +59,17 @@ TOUCH_PREFIX = "touch_"
 REQUIRED_NUMERICS = (
     "ir_table_distance",
     "ir_table_counts",
+    "ir_ray_angles",
     "ir_ray_weights",
     "ir_noise",
     "ir_noise_floor",
     "light_table_irradiance",
     "light_table_counts",
+    "light_field_of_view",
     "light_noise",
     "light_simulator",
     "light_shadow_grid",
+    "light_shadow_rays",
 )
 
 _BAD_STATES = (
@@ -86,13 +100,23 @@ class Layout:
     """
 
     ir: np.ndarray
-    """(24,) addresses of the rangefinders, sensor by sensor: centre, left, right ray."""
+    """(8, K) addresses of the rays' distances, sensor by sensor, ray by ray."""
+    ir_directions: np.ndarray
+    """(8, K, 3) addresses of the rays' world directions."""
+    ir_normals: np.ndarray
+    """(8, K, 3) addresses of the surface normals the rays hit (zero where none)."""
+    ir_ray_cos: np.ndarray
+    """(K,) cosine of each ray's angle from its sensor's axis (`ir_ray_angles`)."""
     bumper: int
     """Address of the bumper's touch sensor."""
     wheels: np.ndarray
     """(2,) addresses of the left and right wheel speed sensors (rad/s)."""
     wheel_gear: np.ndarray
     """(2,) actuator gears: wheel rad/s times gear = Khepera speed units."""
+    wheel_actuators: np.ndarray
+    """(2,) the left and right wheel servos."""
+    wheel_geoms: np.ndarray
+    """(2,) the left and right tyres (collision geoms)."""
     body_pos: np.ndarray
     """(3,) addresses of the robot frame's world position."""
     body_quat: np.ndarray
@@ -127,9 +151,24 @@ class Layout:
         return len(self.lamp_geoms)
 
     def ir_ranges(self, rows: Any) -> Any:
-        """(B, 8, 3) rangefinder distances in metres, -1 where a ray hits nothing."""
+        """(B, 8, K) each IR ray's distance to what it hits (m), -1 where it hits nothing."""
         xp = namespace(rows)
-        return xp.reshape(xp.take(rows, xp.asarray(self.ir), axis=1), (-1, N_IR, 3))
+        return xp.reshape(xp.take(rows, xp.asarray(self.ir.ravel()), axis=1), (-1, *self.ir.shape))
+
+    def ir_incidence(self, rows: Any) -> Any:
+        """(B, 8, K) each ray's Lambertian factor: the cosine of its incidence on the surface
+        it hits, over the cosine it would have on a wall facing the sensor head on (so a
+        head-on wall gives 1 on every ray), at most 1; 0 where it hits nothing."""
+        xp = namespace(rows)
+        shape = (-1, *self.ir_normals.shape)
+        normals = xp.reshape(xp.take(rows, xp.asarray(self.ir_normals.ravel()), axis=1), shape)
+        rays = xp.reshape(xp.take(rows, xp.asarray(self.ir_directions.ravel()), axis=1), shape)
+        cosine = -(
+            rays[..., 0] * normals[..., 0]
+            + rays[..., 1] * normals[..., 1]
+            + rays[..., 2] * normals[..., 2]
+        )
+        return xp.clip(cosine / self.ir_ray_cos, 0.0, 1.0)
 
     def bumper_force(self, rows: Any) -> Any:
         """(B,) total contact normal force on the chassis rim (N)."""
@@ -188,22 +227,25 @@ def build_layout(model: mj.MjModel, source: str) -> Layout:
     obj, sens = mj.mjtObj, mj.mjtSensor
     for name in REQUIRED_NUMERICS:
         _require(model, obj.mjOBJ_NUMERIC, name, "<custom><numeric>", source)
-    ir = [
-        _sensor_adr(model, f"ir{i}{suffix}", sens.mjSENS_RANGEFINDER, source)
+    n_rays = len(model.numeric("ir_ray_angles").data)
+    rays = np.array([
+        [_sensor_adr(model, f"ir{i}{RAY_INFIX}{k}", sens.mjSENS_RANGEFINDER, source)
+         for k in range(n_rays)]
         for i in range(N_IR)
-        for suffix in RAY_SUFFIXES
-    ]
+    ])  # fmt: skip
     light_pos = [
         _sensor_adr(model, f"light{i}_pos", sens.mjSENS_FRAMEPOS, source) for i in range(N_IR)
     ]
     light_axis = [
         _sensor_adr(model, f"light{i}_axis", sens.mjSENS_FRAMEZAXIS, source) for i in range(N_IR)
     ]
-    wheels, gears = [], []
+    wheels, gears, actuators, tyres = [], [], [], []
     for side in ("left", "right"):
         wheels.append(_sensor_adr(model, f"{side}_wheel", sens.mjSENS_JOINTVEL, source)[0])
         act = _require(model, obj.mjOBJ_ACTUATOR, side, "wheel actuator", source)
+        actuators.append(act)
         gears.append(model.actuator_gear[act, 0])
+        tyres.append(_require(model, obj.mjOBJ_GEOM, f"{side}_wheel", "geom", source))
     lamps = [f"lamp{i}" for i in range(lamp_count(model))]
     if not lamps:
         raise ModelError(f"{source}: missing body 'lamp0' (the world needs at least one lamp)")
@@ -220,10 +262,15 @@ def build_layout(model: mj.MjModel, source: str) -> Layout:
     right = _require(model, obj.mjOBJ_BODY, "right_wheel", "body", source)
     wheel_geom = _require(model, obj.mjOBJ_GEOM, "left_wheel", "geom", source)
     return Layout(
-        ir=np.concatenate(ir),
+        ir=rays[..., 0],
+        ir_directions=rays[..., 1:4],
+        ir_normals=rays[..., 4:7],
+        ir_ray_cos=np.cos(np.radians(np.array(model.numeric("ir_ray_angles").data))),
         bumper=int(_sensor_adr(model, "bumper", sens.mjSENS_TOUCH, source)[0]),
         wheels=np.array(wheels),
         wheel_gear=np.array(gears),
+        wheel_actuators=np.array(actuators),
+        wheel_geoms=np.array(tyres),
         body_pos=_sensor_adr(model, "body_pos", sens.mjSENS_FRAMEPOS, source),
         body_quat=_sensor_adr(model, "body_quat", sens.mjSENS_FRAMEQUAT, source),
         light_pos=np.concatenate(light_pos),
@@ -263,13 +310,34 @@ def obstacle_geoms(model: mj.MjModel) -> np.ndarray:
 
 
 def instrument(spec: mj.MjSpec, source: str) -> None:
-    """Add a contact sensor (touch_<geom>: the chassis touches it) for every wall and lamp.
+    """Add what the scene file need not list: the IR rays and the contact sensors.
 
-    The scene file then need not list them: adding a wall to the MJCF adds its sensor.
+    Each IR sensor site irN gets one ray site and rangefinder per angle of `ir_ray_angles`
+    (irN_ray0, ...: the site turned about the body's vertical), reporting the distance and
+    the normal of what it hits. Each wall and lamp gets a contact sensor (touch_<geom>: the
+    chassis touches it), so adding a wall to the MJCF adds its sensor.
     """
     model = spec.compile()
     for name in ("chassis", "floor"):  # what the sensors and the obstacles are defined by
         _require(model, mj.mjtObj.mjOBJ_GEOM, name, "geom", source)
+    _require(model, mj.mjtObj.mjOBJ_NUMERIC, "ir_ray_angles", "<custom><numeric>", source)
+    angles = np.radians(np.array(model.numeric("ir_ray_angles").data, dtype=np.float64))
+    data_bits = sum(1 << int(field) for field in RAY_DATA)
+    ray_class = spec.find_default(RAY_CLASS)  # how the rays look, if the model says
+    for i in range(N_IR):
+        site = _require(model, mj.mjtObj.mjOBJ_SITE, f"ir{i}", "IR sensor site", source)
+        body = spec.body(model.body(model.site_bodyid[site]).name)
+        for k, angle in enumerate(angles):
+            turn = np.array([np.cos(angle / 2.0), 0.0, 0.0, np.sin(angle / 2.0)])
+            quat = np.zeros(4)
+            mj.mju_mulQuat(quat, turn, model.site_quat[site])
+            name = f"ir{i}{RAY_INFIX}{k}"
+            body.add_site(ray_class, name=name, pos=model.site_pos[site], quat=quat)
+            sensor = spec.add_sensor(
+                name=name, type=mj.mjtSensor.mjSENS_RANGEFINDER, objtype=mj.mjtObj.mjOBJ_SITE,
+                objname=name,
+            )  # fmt: skip
+            sensor.intprm[0] = data_bits
     for geom in obstacle_geoms(model):
         name = model.geom(geom).name
         if not name:
@@ -310,9 +378,10 @@ def compile_arena(path: Path) -> tuple[mj.MjModel, str]:
 class Shadows:
     """Each lamp's visibility over the floor, in the plane of the light sensors.
 
-    Cast once per model with MuJoCo's ray casts, from each lamp's light to every point of a
-    square grid, against the walls and lamps (the robot never shades itself); the light
-    proxy interpolates between grid points. 1 where the lamp is in view, 0 in its shadow.
+    Cast once per model with MuJoCo's ray casts, from points over each lamp's disc to every
+    point of a square grid, against the walls and lamps (the robot never shades itself); the
+    light proxy interpolates between grid points. 1 where the whole lamp is in view, 0 in
+    its full shadow, between in the penumbra.
     """
 
     visible: np.ndarray
@@ -418,14 +487,25 @@ def occluder_mask() -> np.ndarray:
     return mask
 
 
+def lamp_disc(count: int) -> np.ndarray:
+    """(count, 2) points spread evenly over a unit disc (a sunflower spiral): where the
+    occlusion rays of an area source start."""
+    j = np.arange(count) + 0.5
+    radius, angle = np.sqrt(j / count), j * np.pi * (3.0 - np.sqrt(5.0))
+    return np.stack([radius * np.cos(angle), radius * np.sin(angle)], axis=1)
+
+
 def cast_shadows(model: mj.MjModel, scene: mj.MjData, layout: Layout) -> Shadows:
     """Cast each lamp's shadows onto a grid over the floor (see `Shadows`).
 
-    The rays start at the lamp's light, skip the lamp's own body and end at the grid point:
-    the point sees the lamp unless a wall or another lamp is hit first. One mj_multiRay per
-    lamp casts them all.
+    A lamp is an area source: `light_shadow_rays` rays start from points spread over the
+    lamp's disc (its cylinder's radius, at its light's height), skip the lamp's own body and
+    end at the grid point. A point's visibility is the share of them that no wall or other
+    lamp stops, so a wall's end casts a penumbra. One mj_multiRay per source point casts
+    all the rays that start there.
     """
     spacing = float(model.numeric("light_shadow_grid").data[0])
+    disc = lamp_disc(int(model.numeric("light_shadow_rays").data[0]))
     mj.mj_forward(model, scene)
     sites = [model.sensor_objid[mj.mj_name2id(model, mj.mjtObj.mjOBJ_SENSOR, f"light{i}_pos")]
              for i in range(N_IR)]  # fmt: skip
@@ -437,18 +517,23 @@ def cast_shadows(model: mj.MjModel, scene: mj.MjData, layout: Layout) -> Shadows
     points = np.stack([x.ravel(), y.ravel(), np.full(x.size, height)], axis=1)
     visible = np.zeros((layout.n_lamps, n * n))
     mask = occluder_mask()
-    for lamp, (light, body) in enumerate(zip(layout.lamp_lights, layout.lamp_bodies, strict=True)):
-        source = scene.light_xpos[light].copy()
-        offset = points - source
-        distance = np.sqrt(np.sum(offset * offset, axis=1))
-        directions = offset / np.maximum(distance, 1e-12)[:, None]
-        geomid = np.zeros(len(points), dtype=np.int32)
-        hit = np.zeros(len(points))
-        mj.mj_multiRay(
-            model, scene, source, directions.ravel(), mask, True, int(body), geomid, hit, None,
-            len(points), mj.mjMAXVAL,
-        )  # fmt: skip
-        visible[lamp] = (geomid < 0) | (hit >= distance)
+    geomid = np.zeros(len(points), dtype=np.int32)
+    hit = np.zeros(len(points))
+    for lamp, (light, body, geom) in enumerate(
+        zip(layout.lamp_lights, layout.lamp_bodies, layout.lamp_geoms, strict=True)
+    ):
+        radius = float(model.geom_size[geom, 0])
+        for dx, dy in disc * radius:
+            source = scene.light_xpos[light] + np.array([dx, dy, 0.0])
+            offset = points - source
+            distance = np.sqrt(np.sum(offset * offset, axis=1))
+            directions = offset / np.maximum(distance, 1e-12)[:, None]
+            mj.mj_multiRay(
+                model, scene, source, directions.ravel(), mask, True, int(body), geomid, hit,
+                None, len(points), mj.mjMAXVAL,
+            )  # fmt: skip
+            visible[lamp] += (geomid < 0) | (hit >= distance)
+    visible /= len(disc)
     return Shadows(visible.reshape(layout.n_lamps, n, n), (-half, -half), spacing, height)
 
 
@@ -456,15 +541,42 @@ def _check_numbers(model: mj.MjModel, source: str) -> None:
     """Refuse a model whose numbers no simulation can run on."""
     if not (np.isfinite(model.opt.timestep) and model.opt.timestep > 0.0):
         raise ModelError(f"{source}: option timestep = {model.opt.timestep}: must be > 0 s")
+    angles, weights = (model.numeric(name).data for name in ("ir_ray_angles", "ir_ray_weights"))
+    if len(angles) != len(weights) or abs(float(np.sum(weights)) - 1.0) > 1e-3:
+        raise ModelError(
+            f"{source}: ir_ray_weights must give one weight per angle of ir_ray_angles"
+            f" ({len(angles)}), summing to 1"
+        )
+
+
+def _check_rays(model: mj.MjModel, scene: mj.MjData, layout: Layout, source: str) -> None:
+    """Refuse IR rays that hit the robot itself (a wheel): they would read an obstacle."""
+    mask = np.zeros(mj.mjNGROUP, dtype=np.uint8)
+    mask[[VISUAL_GROUP, COLLISION_GROUP]] = 1
+    geomid = np.zeros(1, dtype=np.int32)
+    for i in range(N_IR):
+        for k in range(layout.ir.shape[1]):
+            site = mj.mj_name2id(model, mj.mjtObj.mjOBJ_SITE, f"ir{i}{RAY_INFIX}{k}")
+            direction = scene.site_xmat[site].reshape(3, 3)[:, 2].copy()
+            mj.mj_ray(
+                model, scene, scene.site_xpos[site], direction, mask, 0, layout.robot_body, geomid
+            )
+            if geomid[0] >= 0:
+                raise ModelError(
+                    f"{source}: IR ray ir{i}{RAY_INFIX}{k} hits the robot's own geom"
+                    f" '{model.geom(geomid[0]).name}': narrow ir_ray_angles"
+                )
 
 
 @functools.lru_cache(maxsize=8)
 def _load(path: str, mtime_ns: int, size: int) -> Arena:
     model, xml = compile_arena(Path(path))
-    _check_numbers(model, path)
     layout = build_layout(model, path)
+    _check_numbers(model, path)
     scene = mj.MjData(model)
     mj.mj_resetDataKeyframe(model, scene, layout.home_key)
+    mj.mj_forward(model, scene)
+    _check_rays(model, scene, layout, path)
     shadows = cast_shadows(model, scene, layout)
     return Arena(path, model, xml, layout, scene, shadows)
 
@@ -481,13 +593,25 @@ def load_arena(path: str | Path | None = None) -> Arena:
 # --------------------------------------------------------------------------- placing a robot
 
 
-def place(arena: Arena, data: mj.MjData, x: float, y: float, heading: float) -> None:
+def place(
+    model: mj.MjModel, layout: Layout, data: mj.MjData, x: float, y: float, heading: float
+) -> None:
     """Put one robot at rest at a pose: the home keyframe moved to (x, y), turned to heading."""
-    mj.mj_resetDataKeyframe(arena.model, data, arena.layout.home_key)
-    adr = arena.layout.root_qpos
+    mj.mj_resetDataKeyframe(model, data, layout.home_key)
+    adr = layout.root_qpos
     data.qpos[adr : adr + 2] = x, y
     data.qpos[adr + 3 : adr + 7] = np.cos(heading / 2.0), 0.0, 0.0, np.sin(heading / 2.0)
-    mj.mj_forward(arena.model, data)
+    mj.mj_forward(model, data)
+
+
+def lamps_active(model: mj.MjModel, layout: Layout) -> np.ndarray:
+    """(L,) whether each lamp's MJCF light is on: the lamp state the light proxy reads."""
+    return model.light_active[layout.lamp_lights].astype(bool)
+
+
+def set_lamps_active(model: mj.MjModel, layout: Layout, active: np.ndarray) -> None:
+    """Switch each lamp's MJCF light on or off (a lamp that empties goes dark)."""
+    model.light_active[layout.lamp_lights] = active
 
 
 def bad_state(data: mj.MjData) -> str | None:
@@ -509,7 +633,8 @@ class KheperaPhysics(mujoco.Physics):
 
     @classmethod
     def of(cls, arena: Arena) -> KheperaPhysics:
-        physics = cls.from_model(mujoco.wrapper.MjModel(arena.model))
+        """A physics with its own copy of the arena's model (its lamps switch on and off)."""
+        physics = cls.from_model(mujoco.wrapper.MjModel(copy.copy(arena.model)))
         physics.arena = arena
         return physics
 
@@ -519,7 +644,7 @@ class KheperaPhysics(mujoco.Physics):
         return self.data.ptr.sensordata[None]
 
     def ir_ranges(self) -> np.ndarray:
-        """(8, 3) rangefinder distances in metres, -1 where a ray hits nothing."""
+        """(8, K) IR ray distances in metres, -1 where a ray hits nothing."""
         return self.arena.layout.ir_ranges(self.rows)[0]
 
     def wheel_speeds(self) -> np.ndarray:
@@ -538,7 +663,20 @@ class KheperaPhysics(mujoco.Physics):
 
     def place_robot(self, x: float, y: float, heading: float) -> None:
         """Put the robot at rest at a pose on the floor."""
-        place(self.arena, self.data.ptr, x, y, heading)
+        place(self.model.ptr, self.arena.layout, self.data.ptr, x, y, heading)
+
+    def ir_incidence(self) -> np.ndarray:
+        """(8, K) cosine of each IR ray's incidence on what it hits (0 where nothing)."""
+        return self.arena.layout.ir_incidence(self.rows)[0]
+
+    @property
+    def lit(self) -> np.ndarray:
+        """(1, L) whether each lamp's light is on, as the batched rules take it."""
+        return lamps_active(self.model.ptr, self.arena.layout)[None]
+
+    def set_lamps(self, lit: np.ndarray) -> None:
+        """Switch the lamps' lights to (1, L) lit."""
+        set_lamps_active(self.model.ptr, self.arena.layout, np.asarray(lit)[0])
 
 
 def load_physics(path: str | Path | None = None) -> KheperaPhysics:

@@ -1,10 +1,11 @@
 """B robots, each in its own copy of the arena, stepped in lockstep in C.
 
-Each robot is an independent trial with its own `MjData`; they share the arena's compiled
-model, which MuJoCo only reads while stepping. A control step is `n` physics steps with the
-sensors evaluated once, on the last: the sensor stage is off (`quiet`, a copy of the model
-with `mjDSBL_SENSOR`) until the final mj_step2 and mj_step1, which compute the touch and
-the position and velocity readings of the new state. That is the sequence of dm_control's
+Each robot is an independent trial with its own `MjData` and its own copy of the arena's
+`MjModel`: a lamp's on/off state is its MJCF light's `active` flag, a model field, and so is
+every physical number a trial may randomise. A control step is `n` physics steps with the
+sensors evaluated once, on the last: the sensor stage is off (`mjDSBL_SENSOR` in the robot's
+model) until the final mj_step2 and mj_step1, which compute the touch and the position and
+velocity readings of the new state. That is the sequence of dm_control's
 own step (mj_step2, n - 1 mj_steps, mj_step1), so a robot's state and readings are those
 dm_control would give; the rangefinders, a third of a step's cost, are cast once instead of
 `n` times.
@@ -24,7 +25,15 @@ from concurrent.futures import ThreadPoolExecutor
 import mujoco as mj
 import numpy as np
 
-from emorl.world.khepera import BAD_STATE, Arena, bad_state, place
+from emorl.world.khepera import (
+    BAD_STATE,
+    Arena,
+    bad_state,
+    lamps_active,
+    place,
+    set_lamps_active,
+)
+from emorl.world.variation import Body, apply_body
 
 _SENSOR_STAGE = int(mj.mjtDisableBit.mjDSBL_SENSOR)
 _RK4 = int(mj.mjtIntegrator.mjINT_RK4)
@@ -38,20 +47,30 @@ def cores() -> int:
 class Robots:
     """B robots in one arena: stepping, placing, and every robot's readings as rows."""
 
-    def __init__(self, arena: Arena, n: int, substeps: int, threads: int = 1):
+    def __init__(
+        self,
+        arena: Arena,
+        n: int,
+        substeps: int,
+        threads: int = 1,
+        bodies: Sequence[Body] | None = None,
+    ):
         if n < 1:
             raise ValueError(f"a batch needs at least one robot, got {n}")
         self.arena = arena
-        self.model = arena.model
-        self.quiet = copy.copy(arena.model)
-        self.quiet.opt.disableflags |= _SENSOR_STAGE
+        self.models = [copy.copy(arena.model) for _ in range(n)]
+        """Each robot's own model: its lamps' lights, its physical numbers."""
+        for model, body in zip(self.models, bodies or (), strict=False):
+            if not body.exact:
+                apply_body(body, model, arena.model, arena.layout)
         self.substeps = substeps
-        self.datas = [mj.MjData(self.model) for _ in range(n)]
+        self.datas = [mj.MjData(model) for model in self.models]
         # Views made once per robot: each access through an MjData attribute makes a new one.
+        self._opts = [model.opt for model in self.models]
         self._ctrl = [data.ctrl[:2] for data in self.datas]
         self._sensordata = [data.sensordata for data in self.datas]
         self._warnings = [data.warning.number[BAD_STATE] for data in self.datas]
-        self.rows = np.zeros((n, self.model.nsensordata))
+        self.rows = np.zeros((n, arena.model.nsensordata))
         """(B, nsensordata) each robot's readings after the last step or placement."""
         self.failed: list[str | None] = [None] * n
         """Why each robot's physics stopped (None while it runs)."""
@@ -62,6 +81,8 @@ class Robots:
         self._chunks = [range(a, b) for a, b in zip(bounds[:-1], bounds[1:], strict=True)]
         self._pool = ThreadPoolExecutor(self.threads) if self.threads > 1 else None
         self._commands = np.zeros((n, 2))
+        self.lit = np.array([lamps_active(model, arena.layout) for model in self.models])
+        """(B, L) whether each robot's lamps are on: their MJCF lights' `active` flags."""
 
     def __len__(self) -> int:
         return len(self.datas)
@@ -79,8 +100,15 @@ class Robots:
         """Put one robot at rest at a pose and read its sensors there (a robot whose physics
         failed stays where it failed)."""
         if self.failed[robot] is None:
-            place(self.arena, self.datas[robot], x, y, heading)
+            place(self.models[robot], self.arena.layout, self.datas[robot], x, y, heading)
             self.rows[robot] = self._sensordata[robot]
+
+    def set_lamps(self, lit: np.ndarray) -> None:
+        """Switch each robot's lamps to (B, L) lit, in their models' lights."""
+        lit = np.asarray(lit, dtype=bool)
+        for robot in np.flatnonzero(np.any(lit != self.lit, axis=1)):
+            set_lamps_active(self.models[robot], self.arena.layout, lit[robot])
+        self.lit = lit.copy()
 
     def step(self, commands: np.ndarray) -> None:
         """One control step of every running robot under (B, 2) wheel commands."""
@@ -92,18 +120,21 @@ class Robots:
                 pass
 
     def _step_chunk(self, robots: Sequence[int]) -> None:
-        model, quiet, n = self.model, self.quiet, self.substeps
-        split = n > 1 and model.opt.integrator != _RK4
+        n = self.substeps
         for b in robots:
             if self.failed[b] is not None:
                 continue
-            data = self.datas[b]
+            model, data, opt = self.models[b], self.datas[b], self._opts[b]
             self._ctrl[b][:] = self._commands[b]
-            if split:  # dm_control's step, the sensors evaluated only by the last half-steps
-                mj.mj_step2(quiet, data)
+            if n > 1 and opt.integrator != _RK4:
+                # dm_control's step, the sensors evaluated only by the last half-steps
+                flags = opt.disableflags
+                opt.disableflags = flags | _SENSOR_STAGE
+                mj.mj_step2(model, data)
                 if n > 2:
-                    mj.mj_step(quiet, data, n - 2)
-                mj.mj_step1(quiet, data)
+                    mj.mj_step(model, data, n - 2)
+                mj.mj_step1(model, data)
+                opt.disableflags = flags
                 mj.mj_step2(model, data)
             else:
                 mj.mj_step(model, data, n)

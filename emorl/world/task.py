@@ -28,8 +28,9 @@ from dm_control.rl import control
 from dm_env import specs
 
 from emorl.arrays import NUMPY, Random, per_robot, seed_streams, shared
-from emorl.world.khepera import N_IR, Arena, KheperaPhysics, load_arena
+from emorl.world.khepera import N_IR, Arena, KheperaPhysics, lamps_active, load_arena
 from emorl.world.sensing import LIGHT_MODELS, InfraRed, Light, LightModelName
+from emorl.world.variation import Body, Randomisation, apply_body, draw_body
 
 SPAWN_ATTEMPTS = 10_000
 """Random poses tried before an arena is declared too full for the robot."""
@@ -71,6 +72,8 @@ class TaskConfig:
     """Free distance (m) around a random pose: the robot's radius plus a margin."""
     spawn_rays: int = 16
     """Directions checked for clearance when drawing a random pose."""
+    randomise: Randomisation = Randomisation()
+    """Domain randomisation of the body, per trial and seeded (off by default)."""
 
     def __post_init__(self):
         for field in dataclasses.fields(self):
@@ -96,20 +99,26 @@ class TaskConfig:
 
 
 class World(Protocol):
-    """What the rules need of the physics: every robot's readings, and a way to move one."""
+    """What the rules need of the physics: every robot's readings, a way to move one, and
+    its lamps' lights."""
 
     rows: np.ndarray
     """(B, nsensordata) the readings of each robot."""
+    lit: np.ndarray
+    """(B, L) whether each robot's lamps are on: their MJCF lights' `active` flags, which
+    the light proxy reads (a lamp whose light the MJCF turns off is never lit)."""
 
     def place(self, robot: int, x: float, y: float, heading: float) -> None: ...
+
+    def set_lamps(self, lit: np.ndarray) -> None: ...
 
 
 @dataclasses.dataclass
 class Food:
-    """What the lamps hold and do: (B, L), one row per robot, one column per lamp."""
+    """What the lamps hold and do: (B, L), one row per robot, one column per lamp. Whether a
+    lamp is lit is its light's state, in the world."""
 
     energy: np.ndarray
-    lit: np.ndarray
     window: np.ndarray
     """Control steps left of the release window (0 = closed)."""
     refill: np.ndarray
@@ -138,10 +147,24 @@ class Foraging:
     """The food and energy rules of B robots; see the module docstring."""
 
     def __init__(
-        self, arena: Arena, configs: Sequence[TaskConfig], random: Random, xp: Any = NUMPY
+        self,
+        arena: Arena,
+        configs: Sequence[TaskConfig],
+        random: Random,
+        xp: Any = NUMPY,
+        bodies: Sequence[Body] | None = None,
     ):
         self.arena, self.configs, self.random, self.xp = arena, list(configs), random, xp
         self.n = len(configs)
+        bodies = list(bodies) if bodies is not None else [Body()] * self.n
+        self.sensor_gains = None
+        """Randomised bodies' sensor gains, IR (B, 8) and light (B, 1, 8) for the (B, L, 8)
+        drops; None when every body is exact (nothing is multiplied)."""
+        if not all(body.exact for body in bodies):
+            self.sensor_gains = (
+                xp.asarray(np.array([body.ir_gain for body in bodies])),
+                xp.asarray(np.array([body.light_gain for body in bodies]))[:, None, :],
+            )
         self.dt = float(shared(configs, "control_timestep"))
         self.ir = InfraRed(arena)
         self.light = Light(arena, shared(configs, "light_model"))
@@ -167,11 +190,12 @@ class Foraging:
     # ---- state -----------------------------------------------------------------------
 
     def reset(self, world: World) -> dict[str, Any]:
-        """Full lamps and energy, counters at zero, every robot at a random pose."""
+        """Full lamps, lit as the MJCF's lights say, full energy, counters at zero, every
+        robot at a random pose."""
         xp, n, lamps = self.xp, self.n, self.arena.n_lamps
+        world.set_lamps(np.broadcast_to(lamps_active(self.arena.model, self.layout), (n, lamps)))
         self.food = Food(
             energy=xp.zeros((n, lamps)) + xp.asarray(self.lamp_capacity)[:, None],
-            lit=xp.ones((n, lamps), dtype=xp.bool),
             window=xp.zeros((n, lamps), dtype=xp.int64),
             refill=xp.zeros((n, lamps), dtype=xp.int64),
         )
@@ -183,8 +207,8 @@ class Foraging:
         for robot in range(n):
             self.spawn(world, robot)
         self._touching = self.layout.touching(world.rows)
-        contributions = self._contributions(world.rows)
-        self.observation = self._sense(world.rows, contributions, xp.zeros(n, bool), xp.zeros(n))
+        contributions = self._contributions(world)
+        self.observation = self._sense(world, contributions, xp.zeros(n, bool), xp.zeros(n))
         """(B, ...) what each robot perceives now (the latest step's observations)."""
         return self.observation
 
@@ -221,15 +245,15 @@ class Foraging:
         """The rules after the physics moved: odometry, bumps, eating, energy, lamps, deaths."""
         xp, rows = self.xp, world.rows
         self._integrate_odometry(rows)
-        onsets = self._contact_onsets(rows)
-        contributions = self._contributions(rows)
+        onsets = self._contact_onsets(world)
+        contributions = self._contributions(world)
         eaten = self._eat(contributions)
 
         usage = xp.sum(xp.abs(self.command), axis=1) / 2.0 / self.full_speed
         drain = (self.drain_idle + self.drain_speed * usage) * self.dt
         self.energy = xp.clip(self.energy + eaten - drain, 0.0, 1.0)
 
-        changed = self._tick_lamps()
+        changed = self._tick_lamps(world)
         dead = self.energy <= 0.0
         if xp.any(dead):  # rare: a death refills the robot at a random pose
             self.counters.deaths += xp.astype(dead, xp.int64)
@@ -239,24 +263,27 @@ class Foraging:
             self._touching = xp.where(dead[:, None], self.layout.touching(rows), self._touching)
             changed = True
         if changed:  # a robot moved or a lamp went dark or relit: the light changed
-            contributions = self._contributions(rows)
-        self.observation = self._sense(rows, contributions, xp.any(onsets, axis=1), eaten / self.dt)
+            contributions = self._contributions(world)
+        self.observation = self._sense(
+            world, contributions, xp.any(onsets, axis=1), eaten / self.dt
+        )
         return self.observation
 
-    def _contributions(self, rows: Any) -> Any:
-        positions, axes = self.layout.sensor_frames(rows)
-        return self.light.contributions(positions, axes, self.food.lit)
+    def _contributions(self, world: World) -> Any:
+        positions, axes = self.layout.sensor_frames(world.rows)
+        drops = self.light.contributions(positions, axes, self.xp.asarray(world.lit))
+        return drops if self.sensor_gains is None else drops * self.sensor_gains[1]
 
-    def _contact_onsets(self, rows: Any) -> Any:
+    def _contact_onsets(self, world: World) -> Any:
         """(B, G) walls and lamps touched now but not on the last step; a lit lamp bumped
         opens its release window (if it still holds energy)."""
         xp, food = self.xp, self.food
-        touching = self.layout.touching(rows)
+        touching = self.layout.touching(world.rows)
         onsets = touching & ~self._touching
         self._touching = touching
         if xp.any(onsets):  # most steps start no contact
             self.counters.collisions += xp.sum(onsets, axis=1)
-            bumped = xp.take(onsets, self.layout.lamp_obstacles, axis=1) & food.lit
+            bumped = xp.take(onsets, self.layout.lamp_obstacles, axis=1) & xp.asarray(world.lit)
             bumped = bumped & (food.energy > 0.0)
             food.window = xp.where(bumped, self.window_steps[:, None], food.window)
             self.counters.bumps += xp.sum(bumped, axis=1)
@@ -284,13 +311,15 @@ class Foraging:
         self.counters.eaten += total
         return total
 
-    def _tick_lamps(self) -> bool:
-        """Advance the lamps' clocks one step; True when a lamp went dark or relit.
+    def _tick_lamps(self, world: World) -> bool:
+        """Advance the lamps' clocks one step, switching the lights of lamps that empty or
+        refill; True when a lamp went dark or relit.
 
         Each rule runs only where some lamp needs it; where none does it would change
         nothing.
         """
         xp, food = self.xp, self.food
+        lit = xp.asarray(world.lit)
         changed = False
         if xp.any(food.window > 0):
             food.window = xp.clip(food.window - 1, 0, None)
@@ -300,14 +329,16 @@ class Foraging:
             relit = refilling & (food.refill == 0)
             if xp.any(relit):
                 food.energy = xp.where(relit, self.lamp_capacity[:, None], food.energy)
-                food.lit = food.lit | relit
+                lit = lit | relit
                 changed = True
-        emptied = food.lit & (food.energy <= 0.0)
+        emptied = lit & (food.energy <= 0.0)
         if xp.any(emptied):
-            food.lit = food.lit & ~emptied
+            lit = lit & ~emptied
             food.window = xp.where(emptied, 0, food.window)
             food.refill = xp.where(emptied, self.refill_steps[:, None], food.refill)
             changed = True
+        if changed:
+            world.set_lamps(lit)
         return changed
 
     def _integrate_odometry(self, rows: Any) -> None:
@@ -320,9 +351,9 @@ class Foraging:
         step = xp.stack([xp.cos(heading) * forward, xp.sin(heading) * forward, turn], axis=1)
         self.odometry = self.odometry + step * self.dt
 
-    def _sense(self, rows: Any, contributions: Any, bump: Any, eating: Any) -> dict[str, Any]:
+    def _sense(self, world: World, contributions: Any, bump: Any, eating: Any) -> dict[str, Any]:
         """Everything each robot can perceive after a step: (B, ...) arrays."""
-        xp, food, layout = self.xp, self.food, self.layout
+        xp, food, layout, rows = self.xp, self.food, self.layout, world.rows
         signal = xp.sum(contributions, axis=1)
         odour = xp.zeros(self.n)
         if xp.any(food.window > 0):  # only a releasing lamp smells
@@ -331,10 +362,12 @@ class Foraging:
             smell = 1.0 - distance / self.odour_radius[:, None]
             odour = xp.clip(xp.max(xp.where(food.window > 0, smell, 0.0), axis=1), 0.0, None)
         u = xp.asarray(self.random.uniform(NOISE_DRAWS))
-        ir_gain, ir_floor, light_gain = u[:, :N_IR], u[:, N_IR : 2 * N_IR], u[:, 2 * N_IR :]
+        ir_noise, ir_floor, light_noise = u[:, :N_IR], u[:, N_IR : 2 * N_IR], u[:, 2 * N_IR :]
+        ir_gain = None if self.sensor_gains is None else self.sensor_gains[0]
+        ranges, incidence = layout.ir_ranges(rows), layout.ir_incidence(rows)
         return {
-            "ir": self.ir.read(layout.ir_ranges(rows), ir_gain, ir_floor),
-            "light": self.light.read(signal, light_gain),
+            "ir": self.ir.read(ranges, incidence, ir_noise, ir_floor, ir_gain),
+            "light": self.light.read(signal, light_noise),
             "wheel_speeds": layout.wheel_speeds(rows),
             "wheel_commands": self.command,
             "energy": self.energy,
@@ -342,7 +375,7 @@ class Foraging:
             "odour": odour,
             "bump": xp.astype(bump, xp.float64),
             "contact_force": layout.bumper_force(rows),
-            "lamps_lit": xp.astype(food.lit, xp.float64),
+            "lamps_lit": xp.astype(xp.asarray(world.lit), xp.float64),
             "odometry": self.odometry,
         }
 
@@ -369,7 +402,11 @@ class ForagingTask(control.Task):
 
     def initialize_episode(self, physics: KheperaPhysics) -> None:
         self.world = _SingleRobot(physics)
-        self.rules = Foraging(physics.arena, [self.config], world_random([self.seed]))
+        arena = physics.arena
+        body = draw_body(self.config.randomise, self.seed)
+        apply_body(body, physics.model.ptr, arena.model, arena.layout)
+        random = world_random([self.seed])
+        self.rules = Foraging(arena, [self.config], random, bodies=[body])
         self.rules.reset(self.world)
 
     def action_spec(self, physics: KheperaPhysics) -> specs.BoundedArray:
@@ -406,8 +443,15 @@ class _SingleRobot:
     def rows(self) -> np.ndarray:
         return self.physics.rows
 
+    @property
+    def lit(self) -> np.ndarray:
+        return self.physics.lit
+
     def place(self, robot: int, x: float, y: float, heading: float) -> None:
         self.physics.place_robot(x, y, heading)
+
+    def set_lamps(self, lit: np.ndarray) -> None:
+        self.physics.set_lamps(lit)
 
 
 def make_environment(config: TaskConfig = TaskConfig(), seed: int = 0) -> control.Environment:
