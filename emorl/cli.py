@@ -72,10 +72,16 @@ def report_command(args: list[str]) -> None:
     if not args or args[0] in ("-h", "--help"):
         print("usage: emorl report SWEEP_FOLDER [--out FOLDER]")
         return
-    out = None
-    if "--out" in args:
-        out = Path(args[args.index("--out") + 1])
-    root = Path(args[0])
+    root, rest, out = Path(args[0]), list(args[1:]), None
+    if args[0].startswith("--"):
+        raise ValueError(f"{args[0]}: the sweep folder comes first (emorl report SWEEP [--out F])")
+    while rest:
+        option = rest.pop(0)
+        if option != "--out":
+            raise ValueError(f"unknown option {option!r} (emorl report SWEEP [--out FOLDER])")
+        if not rest or rest[0].startswith("--"):
+            raise ValueError("option --out needs a folder (emorl report SWEEP --out FOLDER)")
+        out = Path(rest.pop(0))
     if not (root / folders.SWEEP_FILE).is_file():
         raise ValueError(f"{root}: not a sweep folder (no sweep.json); run emorl sweep first")
     print(f"report: {report(root, out)}")

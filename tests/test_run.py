@@ -194,3 +194,21 @@ def test_a_trial_that_blows_up_fails_alone_and_its_companions_go_on(tmp_path):
     for folder in (folders[0], folders[2]):
         assert (folder / "rollout.parquet").read_bytes() == (alone / "rollout.parquet").read_bytes()
         assert (folder / "summary.json").read_bytes() == (alone / "summary.json").read_bytes()
+
+
+def test_a_run_is_marked_finished_only_after_its_summary_and_figures(tmp_path, monkeypatch):
+    """A run that dies while drawing its figures must not say finished: resume reruns it."""
+    import emorl.experiments.figures as figures
+
+    def crash(folder):
+        raise RuntimeError("killed while drawing")
+
+    monkeypatch.setattr(figures, "draw", crash)
+    out = tmp_path / "run"
+    changes = {"quick": True, "quick_duration": 2.0, "progress": False, "out": str(out)}
+    with pytest.raises(RuntimeError, match="killed while drawing"):
+        run(replace(RunConfig(), changes))
+    assert (out / folders.SUMMARY_FILE).is_file()
+    assert records.read_status(out)["state"] != folders.STATE_FINISHED
+    run(replace(RunConfig(), {**changes, "figures": False, "overwrite": True}))
+    assert records.read_status(out)["state"] == folders.STATE_FINISHED

@@ -40,7 +40,7 @@ def test_serial_process_and_ray_backends_give_identical_summaries(tmp_path):
     process = summaries(sweep(tiny(tmp_path, "process", backend="process")))
     assert len(serial) == 4 and serial == process
     pytest.importorskip("ray", reason="the ray extra is installed in CI (pip install .[ray])")
-    ray = summaries(sweep(tiny(tmp_path, "ray", backend="ray")))
+    ray = summaries(sweep(tiny(tmp_path, "ray", backend="ray", ray_local=True)))
     assert ray == serial
 
 
@@ -98,6 +98,13 @@ def test_a_failing_trial_is_recorded_and_the_sweep_goes_on(tmp_path):
         (["--grid", "seed=1", "--seeds", "0"], "need at least 1 seed"),
         (["--preset", "nope"], "unknown preset 'nope'"),
         (["--grid", "duration=abc"], "must be a number"),
+        (["--grid", "seed=5,6"], "seed cannot be set in a sweep"),
+        (["--grid", "duration=5,6", "--set", "seed=7"], "seed cannot be set in a sweep"),
+        (["--grid", "duration=5,6", "--set", "out=elsewhere"], "out cannot be set in a sweep"),
+        (["--grid", "duration=5,6", "duration=7,8"], "duration is given twice"),
+        (["--grid", "duration=5,6", "--set", "record=false", "record=true"], "given twice"),
+        (["--grid", "duration=5,6", "--set", "duration=7"], "both a condition's field and"),
+        (["--grid", "duration=5,6", "--backend", "ray"], "pass --ray-local to accept"),
     ],
 )
 def test_bad_sweep_specs_get_one_line_errors_before_any_trial(tmp_path, args, message):
@@ -151,3 +158,34 @@ def test_the_batch_size_is_not_part_of_a_trial(tmp_path):
     assert {p: p.stat().st_mtime_ns for p in again.rglob("summary.json")} == stamps
     alone = summaries(sweep(tiny(tmp_path, "alone", backend="serial", batch_size=1)))
     assert summaries(first) == alone
+
+
+def test_conditions_whose_names_escape_alike_get_their_own_folders(tmp_path):
+    """Two model paths that escape to the same characters ('/' and '_' both become '_')."""
+    grid = (f"task.model={tmp_path}/ts1/arena.xml,{tmp_path}/ts1_arena.xml",)
+    trials = plan(tiny(tmp_path, "escape", grid=grid, seeds=1))
+    assert len(trials) == 2
+    assert len({t.folder for t in trials}) == 2, [t.folder for t in trials]
+
+
+def test_a_sweep_whose_every_trial_fails_says_so_and_exits_non_zero(tmp_path):
+    out = tmp_path / "all-failed"
+    args = ["sweep", "--out", str(out), "--grid", "mind.controller.selection=random,arbiter",
+            "--set", *TINY, "task.spawn_clearance=10", "--seeds", "1", "--backend", "serial",
+            "--no-progress", "--no-report"]  # fmt: skip
+    with pytest.raises(SystemExit) as stop:
+        main(args)
+    text = str(stop.value.code)
+    assert len(text.splitlines()) == 1 and "every trial of the sweep failed (2)" in text, text
+    assert all("error" in r for r in load_results(out))
+
+
+@pytest.mark.parametrize(
+    "extra, message",
+    [(["--bogus"], "unknown option '--bogus'"), (["--out"], "option --out needs a folder")],
+)
+def test_report_refuses_unknown_options_in_one_line(tmp_path, extra, message):
+    with pytest.raises(SystemExit) as stop:
+        main(["report", str(tmp_path), *extra])
+    text = str(stop.value.code)
+    assert len(text.splitlines()) == 1 and message in text, text

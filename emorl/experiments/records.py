@@ -511,10 +511,14 @@ class RolloutWriter:
             self._parts += 1
             self._buffered = 0
 
-    def close(self, run: int, finished: bool = True, error: str | None = None) -> None:
+    def close(
+        self, run: int, finished: bool = True, error: str | None = None, mark: bool = True
+    ) -> None:
         """Close one run: flush its rows; then merge and mark it finished, or mark it failed
-        with `error`. Closing twice does nothing. If the flush or merge itself fails the run
-        is marked failed with that error (its parts stay readable) and it propagates."""
+        with `error`. With `mark` False a finished run is merged but still says running: the
+        caller marks it finished once everything else is written. Closing twice does
+        nothing. If the flush or merge itself fails the run is marked failed with that error
+        (its parts stay readable) and it propagates."""
         if not self.open[run]:
             return
         folder = self.folders[run]
@@ -529,6 +533,8 @@ class RolloutWriter:
                 folder, STATE_FAILED, rows=int(self._written[run]), error=_one_line(failure)
             )
             raise
+        if finished and not mark:
+            return
         state = STATE_FINISHED if finished else STATE_FAILED
         write_status(folder, state, rows=int(self._written[run]), error=error)
 

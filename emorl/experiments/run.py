@@ -335,14 +335,15 @@ class Batch:
                 records.write_status(self.folders[b], folders.STATE_FAILED, error=error)
 
     def finish(self, wall: float) -> list[str | None]:
-        """Close the finished trials: merged rollout, summary, timing, figures."""
+        """Close the finished trials: merged rollout, summary, timing, figures, and only
+        then the mark "finished" (a trial killed before it is rerun by a resume)."""
         n = len(self.configs)
         for b in np.flatnonzero(self.running):
             folder, config = self.folders[b], self.configs[b]
+            rows = 0
             if self.writer is not None:
-                self.writer.close(int(b), finished=True)
-            else:
-                records.write_status(folder, folders.STATE_FINISHED)
+                self.writer.close(int(b), finished=True, mark=False)
+                rows = int(self.writer.rows[b])
             records.write_json(
                 folder / folders.SUMMARY_FILE, summarize(self.tally, self.rules.counters, int(b))
             )
@@ -360,4 +361,5 @@ class Batch:
                 from emorl.experiments.figures import draw  # matplotlib only when drawing
 
                 draw(folder)
+            records.write_status(folder, folders.STATE_FINISHED, rows=rows)
         return self.errors

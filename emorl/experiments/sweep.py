@@ -13,6 +13,7 @@ a trial that fails is recorded with its error and the sweep goes on.
 from __future__ import annotations
 
 import dataclasses
+import hashlib
 import itertools
 import math
 import tempfile
@@ -66,7 +67,13 @@ class SweepConfig:
     """Draw each trial's figures as it ends (about 2 s each); `emorl figures SWEEP` draws
     them afterwards."""
     ray_address: str = ""
-    """Ray cluster address; empty starts a local Ray for this sweep."""
+    """Ray cluster address (the cluster's own exposure is its owner's choice: see
+    docs/experiments.md); empty needs `ray_local`."""
+    ray_local: bool = False
+    """Start a local Ray for this sweep. Ray (2.61) opens its GCS, raylet and worker ports
+    on every network interface, with no authentication, even when told to use 127.0.0.1:
+    anyone who can reach this machine could run code in that Ray while the sweep runs. Only
+    on a trusted network; the process backend runs the same trials with no network."""
     report: bool = True
     """Write the report when the sweep ends."""
     progress: bool = True
@@ -77,6 +84,12 @@ class SweepConfig:
             raise ValueError(f"batch_size = {self.batch_size}: need at least 1 trial per batch")
         if self.threads < 1:
             raise ValueError(f"threads = {self.threads}: need at least 1 physics thread")
+        if self.backend == "ray" and not self.ray_address and not self.ray_local:
+            raise ValueError(
+                "--backend ray without --ray-address would start a local Ray, which listens on"
+                " every network interface with no authentication: pass --ray-local to accept"
+                " that on a trusted network, or use --backend process"
+            )
 
 
 @dataclasses.dataclass(frozen=True)
@@ -94,11 +107,47 @@ class Trial:
         return replace(RunConfig(), self.changes)
 
 
+LOOPBACK = "127.0.0.1"
+"""Where a local Ray is asked to listen (it still opens some ports on every interface)."""
+
+SWEEP_OWNED = {
+    "seed": "the sweep gives each condition seeds 0 .. --seeds - 1",
+    "out": "the sweep puts each trial in its own folder under --out",
+    "overwrite": "the sweep decides which trials to rerun (unfinished ones)",
+    "progress": "the sweep shows one progress bar for all its trials",
+}
+"""Run fields a sweep sets itself for every trial, and why a --set or --grid of them is
+refused instead of silently ignored."""
+
+
 def _parse_item(item: str, what: str) -> tuple[str, str]:
     name, sep, value = item.partition("=")
     if not sep or not name or not value:
-        raise ValueError(f"{what} {item!r}: write it as FIELD=VALUE (e.g. seed=3)")
-    return name.strip(), value.strip()
+        raise ValueError(f"{what} {item!r}: write it as FIELD=VALUE (e.g. duration=600)")
+    name = name.strip()
+    if name in SWEEP_OWNED:
+        raise ValueError(f"{what} {item!r}: {name} cannot be set in a sweep ({SWEEP_OWNED[name]})")
+    return name, value.strip()
+
+
+def _once(paths: list[str], what: str) -> None:
+    """Refuse a field given twice: the second would silently win (or mislabel a condition)."""
+    twice = sorted({p for p in paths if paths.count(p) > 1})
+    if twice:
+        raise ValueError(f"{what}: {twice[0]} is given twice; give each field once")
+
+
+def folder_name(condition: str) -> str:
+    """A condition's folder name: its name where that is a safe file name, else the safe
+    characters plus a hash of the name, so two conditions never share a folder."""
+    safe = "".join(c if c.isalnum() or c in "-_=.," else "_" for c in condition)
+    if safe == condition:
+        return safe
+    return f"{safe}-{hashlib.sha256(condition.encode()).hexdigest()[:CONDITION_HASH_CHARS]}"
+
+
+CONDITION_HASH_CHARS = 8
+"""Hex digits of the hash that tells apart conditions whose names needed escaping."""
 
 
 def _typed(path: str, text: str) -> Any:
@@ -123,6 +172,7 @@ def conditions(spec: SweepConfig) -> dict[str, dict[str, Any]]:
     if not spec.grid:
         raise ValueError("empty grid: give --grid FIELD=V1,V2 (or --preset paper)")
     axes = []
+    _once([_parse_item(item, "grid item")[0] for item in spec.grid], "--grid")
     for item in spec.grid:
         path, values = _parse_item(item, "grid item")
         options = [v for v in values.split(",") if v]
@@ -141,13 +191,20 @@ def plan(spec: SweepConfig) -> list[Trial]:
     if spec.seeds < 1:
         raise ValueError(f"seeds = {spec.seeds}: need at least 1 seed per condition")
     fixed = {}
+    _once([_parse_item(item, "setting")[0] for item in spec.set], "--set")
     for item in spec.set:
         path, text = _parse_item(item, "setting")
         fixed[path] = _typed(path, text)
     trials = []
     root = Path(spec.out)
-    for name, changes in conditions(spec).items():
-        safe = "".join(c if c.isalnum() or c in "-_=.," else "_" for c in name)
+    grid = conditions(spec)
+    for name, changes in grid.items():
+        both = sorted(set(changes) & set(fixed))
+        if both:
+            raise ValueError(
+                f"{both[0]} is both a condition's field and a --set; give it in one of them"
+            )
+        safe = folder_name(name)
         for seed in range(spec.seeds):
             folder = root / folders.TRIALS_DIR / safe / f"seed-{seed}"
             trial_changes = {
@@ -290,8 +347,11 @@ def _ray(work, threads: int, workers: int, address: str, progress):
     if started_here:
         if address:
             ray.init(address=address, log_to_driver=False)
-        else:
-            ray.init(num_cpus=workers * threads, include_dashboard=False, log_to_driver=False)
+        else:  # ray_local: bind what Ray lets us bind to loopback (see SweepConfig.ray_local)
+            ray.init(
+                num_cpus=workers * threads, include_dashboard=False, log_to_driver=False,
+                _node_ip_address=LOOPBACK,
+            )  # fmt: skip
     try:
         queue = Queue()
         remote = ray.remote(num_cpus=threads)(run_trials)
@@ -351,6 +411,13 @@ def sweep(spec: SweepConfig) -> Path:
         report(root)
     if spec.progress and work:
         print(f"{len(todo)} trials in {len(work)} batches, {elapsed:.0f} s")
+    if todo and failures == len(todo):
+        from emorl.experiments.run import TrialFailed
+
+        raise TrialFailed(
+            f"every trial of the sweep failed ({failures}); see {root / folders.TRIALS_DIR}/*/"
+            f"*/{folders.STATUS_FILE} for why"
+        )
     return root
 
 
