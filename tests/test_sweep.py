@@ -189,3 +189,44 @@ def test_report_refuses_unknown_options_in_one_line(tmp_path, extra, message):
         main(["report", str(tmp_path), *extra])
     text = str(stop.value.code)
     assert len(text.splitlines()) == 1 and message in text, text
+
+
+def test_a_sweep_named_by_another_path_or_moved_resumes_its_finished_trials(tmp_path, monkeypatch):
+    """Resume matches trials by what they compute, not by how their folder was spelled:
+    a moved sweep, named by a relative path, reruns nothing and keeps every result."""
+    first = sweep(tiny(tmp_path, "here", backend="serial"))
+    before = summaries(first)
+    moved = tmp_path / "moved"
+    first.rename(moved)
+    monkeypatch.chdir(tmp_path)
+    stamps = {p: p.stat().st_mtime_ns for p in moved.glob("trials/*/*/summary.json")}
+    again = sweep(tiny(tmp_path, "moved", backend="serial", out="moved"))
+    assert len(stamps) == 4
+    assert {p: p.stat().st_mtime_ns for p in moved.glob("trials/*/*/summary.json")} == stamps
+    assert summaries(again) == before
+
+
+def test_a_sweep_folder_of_other_conditions_or_a_run_folder_is_refused(tmp_path):
+    root = sweep(tiny(tmp_path, "one", backend="serial", seeds=1))
+    other = ("mind.controller.selection=arbiter,random",)
+    with pytest.raises(ValueError, match="holds a sweep of other conditions or settings"):
+        sweep(tiny(tmp_path, "one", backend="serial", seeds=1, grid=other))
+    sweep(tiny(tmp_path, "one", backend="serial", seeds=1, grid=other, overwrite=True))
+    run_folder = root / "trials"
+    with pytest.raises(ValueError, match="holds no sweep.json"):
+        sweep(tiny(tmp_path, "x", backend="serial", seeds=1, out=str(run_folder)))
+    trial = next(root.glob("trials/*/seed-0"))
+    with pytest.raises(ValueError, match="is a run folder, not a sweep folder"):
+        sweep(tiny(tmp_path, "x", backend="serial", seeds=1, out=str(trial)))
+
+
+def test_a_crafted_sweep_json_cannot_reach_outside_the_sweep(tmp_path):
+    root = sweep(tiny(tmp_path, "crafted", backend="serial", seeds=1))
+    data = json.loads((root / "sweep.json").read_text())
+    data["trials"][0]["folder"] = "../../elsewhere"
+    (root / "sweep.json").write_text(json.dumps(data))
+    with pytest.raises(records.RunFolderError, match="outside the sweep folder"):
+        load_results(root)
+    with pytest.raises(SystemExit) as stop:
+        main(["report", str(root)])
+    assert "outside the sweep folder" in str(stop.value.code)

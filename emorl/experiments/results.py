@@ -12,13 +12,29 @@ from typing import Any
 from emorl.experiments import folders, records
 
 
+def trial_folder(root: Path, entry: Any) -> Path:
+    """A trial's folder from its sweep.json entry, refused (one line) if the entry is
+    malformed or points outside the sweep folder."""
+    folder = entry.get("folder") if isinstance(entry, dict) else None
+    if not isinstance(folder, str) or not folder:
+        raise records.RunFolderError(f"{root / folders.SWEEP_FILE}: a trial without a folder")
+    path = (root / folder).resolve()
+    if not path.is_relative_to(root.resolve()):
+        raise records.RunFolderError(
+            f"{root / folders.SWEEP_FILE}: trial folder {folder!r} is outside the sweep folder"
+        )
+    return root / folder
+
+
 def load_results(root: Path) -> list[dict[str, Any]]:
     """Every trial of a sweep folder with its summary or its error (for the report)."""
     root = Path(root)
     data = records.read_json(root / folders.SWEEP_FILE)
+    if not isinstance(data, dict) or not isinstance(data.get("trials"), list):
+        raise records.RunFolderError(f"{root / folders.SWEEP_FILE}: no list of trials")
     out = []
     for entry in data["trials"]:
-        folder = root / entry["folder"]
+        folder = trial_folder(root, entry)
         item = dict(entry)
         try:
             status = records.read_status(folder)

@@ -76,6 +76,9 @@ class SweepConfig:
     on a trusted network; the process backend runs the same trials with no network."""
     report: bool = True
     """Write the report when the sweep ends."""
+    overwrite: bool = False
+    """Sweep into a folder that holds a sweep of other conditions or settings, rerunning
+    its trials (without it, such a folder is refused; the same sweep resumes)."""
     progress: bool = True
     """Show a progress bar over robot-steps."""
 
@@ -274,6 +277,44 @@ def run_trial(trial: Trial) -> dict[str, Any]:
     return run_trials([trial])[0]
 
 
+WHERE_NOT_WHAT = ("out", "overwrite", "progress")
+"""Run fields that say where and how a trial is written, not what it computes: a sweep
+named by another path, or moved, still recognises its finished trials."""
+
+
+def identity(config: dict[str, Any]) -> bytes:
+    """What a trial computes: its resolved config without `WHERE_NOT_WHAT`."""
+    return records.json_bytes({k: v for k, v in config.items() if k not in WHERE_NOT_WHAT})
+
+
+def _protect(root: Path, spec: SweepConfig, grid: dict[str, dict[str, Any]]) -> None:
+    """Refuse to sweep into a folder that is not this sweep's: a run folder, another
+    folder with contents, or a sweep of other conditions or settings (whose finished trials
+    it would replace), unless `overwrite`."""
+    if not root.is_dir() or not any(root.iterdir()):
+        return
+    if (root / folders.STATUS_FILE).exists():
+        raise ValueError(f"{root} is a run folder, not a sweep folder; pick another --out")
+    if not (root / folders.SWEEP_FILE).is_file():
+        if {p.name for p in root.iterdir()} == {folders.TRIALS_DIR}:
+            return  # a sweep's own trials, its sweep.json lost: resume recognises them
+        raise ValueError(f"{root} is not empty and holds no sweep.json; pick another --out")
+    if spec.overwrite:
+        return
+    try:
+        before = records.read_json(root / folders.SWEEP_FILE)
+        same = records.json_bytes(before["conditions"]) == records.json_bytes(grid) and list(
+            before["spec"]["set"]
+        ) == list(spec.set)
+    except (records.RunFolderError, KeyError, TypeError):
+        same = False
+    if not same:
+        raise ValueError(
+            f"{root} holds a sweep of other conditions or settings; pass --overwrite to"
+            " replace it (its finished trials will be rerun), or pick another --out"
+        )
+
+
 def finished_result(trial: Trial) -> dict[str, Any] | None:
     """The result of a trial that already finished, or None if it must (re)run."""
     folder = Path(trial.folder)
@@ -284,8 +325,7 @@ def finished_result(trial: Trial) -> dict[str, Any] | None:
         config = records.read_json(folder / folders.CONFIG_FILE)
     except records.RunFolderError:
         return None
-    expected = records.json_bytes(dataclasses.asdict(trial.config))
-    if records.json_bytes(config) != expected:
+    if identity(config) != identity(dataclasses.asdict(trial.config)):
         return None  # the sweep changed since this trial ran
     return {"condition": trial.condition, "seed": trial.seed, "folder": trial.folder,
             "summary": summary}  # fmt: skip
@@ -373,6 +413,7 @@ def sweep(spec: SweepConfig) -> Path:
 
     trials = plan(spec)
     root = Path(spec.out)
+    _protect(root, spec, conditions(spec))
     root.mkdir(parents=True, exist_ok=True)
     records.write_json(
         root / folders.SWEEP_FILE,

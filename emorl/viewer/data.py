@@ -17,6 +17,7 @@ import pyarrow as pa
 from emorl.experiments import folders, records
 from emorl.experiments.folders import MODEL_FILE, SWEEP_FILE
 from emorl.experiments.records import RunFolderError
+from emorl.experiments.results import trial_folder
 from emorl.mind.controller import choice_names
 from emorl.world.khepera import lamp_count
 
@@ -228,7 +229,7 @@ def _read_sweep(path: Path) -> Target:
                 f"{sweep_file}: trials[{i}] needs a condition (str), seed (int) and folder"
                 " (str); restore it or re-run the sweep"
             )
-        trials.append(Trial(entry["condition"], entry["seed"], path / entry["folder"]))
+        trials.append(Trial(entry["condition"], entry["seed"], trial_folder(path, entry)))
     return Target(path, tuple(trials), is_sweep=True)
 
 
