@@ -467,6 +467,32 @@ def test_bad_ir_aperture_is_a_model_error(tmp_path, edit, problem):
     _one_line_naming(err, path, problem)
 
 
+@pytest.mark.parametrize(
+    ("file", "edit", "problem"),
+    [
+        ("khepera.xml", ('mass="0.058"', 'mass="nan"'), "mass is nan: give a finite number"),
+        ("khepera.xml", ('<numeric name="ir_noise" data="0.10"/>',
+                         '<numeric name="ir_noise" data="-0.1"/>'), "[-0.1]: must be >= 0"),
+        ("khepera.xml", ('data="0.0 0.020 0.030', 'data="0.0 0.030 0.020'), "strictly increasing"),
+        ("khepera.xml", ('<numeric name="light_shadow_rays" data="7"/>',
+                         '<numeric name="light_shadow_rays" data="0"/>'), "light_shadow_rays"),
+        ("arena.xml", ('timestep="0.002"', 'timestep="-0.002"'), "must be > 0 s"),
+    ],
+    ids=["nan mass", "negative noise", "unsorted table", "no shadow rays", "negative timestep"],
+)  # fmt: skip
+def test_broken_numbers_are_refused_at_load(tmp_path, file, edit, problem):
+    for asset in ARENA_XML.parent.glob("*.xml"):
+        shutil.copy(asset, tmp_path)
+    target = tmp_path / file
+    text = target.read_text()
+    assert edit[0] in text, "the edit changed nothing: no test"
+    target.write_text(text.replace(*edit, 1))
+    path = tmp_path / ARENA_XML.name
+    with pytest.raises(ModelError) as err:
+        load_physics(path)
+    _one_line_naming(err, path, problem)
+
+
 def test_out_of_range_action_is_clipped_to_ctrlrange():
     env = _env()
     env.step([50.0, -50.0])

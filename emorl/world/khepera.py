@@ -17,6 +17,7 @@ import copy
 import dataclasses
 import functools
 import hashlib
+import re
 from pathlib import Path
 from typing import Any
 
@@ -358,10 +359,36 @@ def _one_line(error: BaseException) -> str:
     return " ".join(line.strip() for line in str(error).splitlines() if line.strip())
 
 
+_NOT_A_NUMBER = re.compile(r'(\w+)\s*=\s*"[^"]*?\b(nan|[+-]?inf(inity)?)\b', re.IGNORECASE)
+_INCLUDE = re.compile(r'<include\s+file\s*=\s*"([^"]+)"')
+
+
+def _check_text(path: Path, source: Path) -> None:
+    """Refuse NaN or infinite numbers in an MJCF file or the files it includes: MuJoCo reads
+    mass="nan" as no mass given (it takes the density's), so the compiled model cannot
+    tell."""
+    try:
+        text = path.read_text()
+    except (OSError, UnicodeDecodeError) as err:
+        raise ModelError(f"{source}: cannot read {path.name}: {_one_line(err)}") from None
+    found = _NOT_A_NUMBER.search(text)
+    if found:
+        line = text.count("\n", 0, found.start()) + 1
+        raise ModelError(
+            f"{source}: {path.name} line {line}: {found.group(1)} is {found.group(2)}: give a"
+            " finite number"
+        )
+    for name in _INCLUDE.findall(text):
+        included = path.parent / name
+        if included.is_file():
+            _check_text(included, source)
+
+
 def compile_arena(path: Path) -> tuple[mj.MjModel, str]:
     """The instrumented model of an arena file and its flattened MJCF."""
     if not path.is_file():
         raise ModelError(f"{path}: file not found (pass the path of an arena MJCF file)")
+    _check_text(path, path)
     try:
         spec = mj.MjSpec.from_file(str(path))
         instrument(spec, str(path))
@@ -537,10 +564,42 @@ def cast_shadows(model: mj.MjModel, scene: mj.MjData, layout: Layout) -> Shadows
     return Shadows(visible.reshape(layout.n_lamps, n, n), (-half, -half), spacing, height)
 
 
+NON_NEGATIVE_NUMERICS = ("ir_noise", "ir_noise_floor", "light_noise", "ir_ray_weights")
+"""`<custom>` numerics that are noise levels or weights: finite and >= 0."""
+INCREASING_NUMERICS = ("ir_table_distance", "light_table_irradiance")
+"""Table abscissas: strictly increasing, or interpolation reads garbage."""
+
+
 def _check_numbers(model: mj.MjModel, source: str) -> None:
-    """Refuse a model whose numbers no simulation can run on."""
+    """Refuse a model whose numbers no simulation can run on, one line naming the number."""
     if not (np.isfinite(model.opt.timestep) and model.opt.timestep > 0.0):
         raise ModelError(f"{source}: option timestep = {model.opt.timestep}: must be > 0 s")
+    for field in ("body_mass", "body_inertia", "geom_size", "geom_friction", "actuator_gainprm"):
+        values = getattr(model, field)
+        bad = np.flatnonzero(~np.isfinite(values).all(axis=-1) | (values < 0.0).any(axis=-1))
+        if bad.size:
+            kind = field.split("_")[0]
+            name = mj.mj_id2name(model, getattr(mj.mjtObj, f"mjOBJ_{kind.upper()}"), int(bad[0]))
+            raise ModelError(
+                f"{source}: {kind} '{name}' has {field[len(kind) + 1 :]} {values[bad[0]].tolist()}:"
+                " must be finite and >= 0"
+            )
+    for name in REQUIRED_NUMERICS:
+        data = np.array(model.numeric(name).data, dtype=np.float64)
+        if not np.all(np.isfinite(data)):
+            raise ModelError(f"{source}: <numeric> '{name}' = {data.tolist()}: must be finite")
+        if name in NON_NEGATIVE_NUMERICS and np.any(data < 0.0):
+            raise ModelError(f"{source}: <numeric> '{name}' = {data.tolist()}: must be >= 0")
+        if name in INCREASING_NUMERICS and np.any(np.diff(data) <= 0.0):
+            raise ModelError(
+                f"{source}: <numeric> '{name}' = {data.tolist()}: must be strictly increasing"
+            )
+    shadow = model.numeric("light_shadow_rays").data[0], model.numeric("light_shadow_grid").data[0]
+    if shadow[0] < 1 or shadow[0] != int(shadow[0]) or shadow[1] <= 0.0:
+        raise ModelError(
+            f"{source}: light_shadow_rays {shadow[0]} and light_shadow_grid {shadow[1]}: need a"
+            " whole number of rays >= 1 and a grid spacing > 0 m"
+        )
     angles, weights = (model.numeric(name).data for name in ("ir_ray_angles", "ir_ray_weights"))
     if len(angles) != len(weights) or abs(float(np.sum(weights)) - 1.0) > 1e-3:
         raise ModelError(
