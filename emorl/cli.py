@@ -140,6 +140,14 @@ def main(argv: list[str] | None = None) -> None:
 
     try:
         COMMANDS[command](rest)
+    except BrokenPipeError:  # `emorl run --help | head`: the reader left; nothing to say
+        sys.stderr.close()
+        sys.exit(1)
+    except MemoryError:
+        sys.exit(
+            f"emorl {command}: out of memory: lower --chunk-rows, --mind.learner.replay-size,"
+            " --mind.learner.hidden-units or the batch size"
+        )
     except (ValueError, OSError, TrialFailed) as err:  # one line, nothing written is lost
         message = " ".join(str(err).split()) or type(err).__name__
         sys.exit(f"emorl {command}: {message}")

@@ -133,7 +133,11 @@ def test_a_killed_run_leaves_a_readable_rollout_and_says_it_did_not_finish(tmp_p
         (["--mind.controller.reward", "foo"], "choose one of emotion, sensation"),
         (["--mind.controller.trigger", "sometimes"], "choose one of emotion, interval, step"),
         (["--seed", "abc"], "--seed 'abc': must be an integer"),
-        (["--duration", "-5"], "duration = -5.0: must be > 0"),
+        (["--duration", "-5"], "duration = -5.0: must be a finite number of seconds > 0"),
+        (["--duration", "inf"], "duration = inf: must be a finite number"),
+        (["--duration", "1e308"], "control steps; give fewer seconds"),
+        (["--duration", "1e-9"], "shorter than one control step (0.02 s)"),
+        (["--task.spawn-rays", "0"], "task.spawn_rays = 0: need at least 1 direction"),
         (["--task.model", "missing.xml"], "missing.xml: file not found"),
     ],
 )
@@ -144,6 +148,16 @@ def test_bad_options_get_one_line_errors(tmp_path, args, message):
     text = str(stop.value.code)
     assert len(text.splitlines()) == 1 and message in text, text
     assert not out.exists()
+
+
+def test_a_run_too_big_for_memory_fails_in_one_line_and_says_so_in_its_folder(tmp_path):
+    out = tmp_path / "huge"
+    with pytest.raises(SystemExit) as stop:
+        main(["run", "--out", str(out), "--no-figures", "--no-progress",
+              "--mind.learner.replay-size", "10000000000"])  # fmt: skip
+    text = str(stop.value.code)
+    assert len(text.splitlines()) == 1 and "out of memory: lower" in text, text
+    assert records.read_status(out)["state"] == folders.STATE_FAILED
 
 
 def test_the_command_line_prints_the_error_on_one_line_of_stderr(tmp_path):

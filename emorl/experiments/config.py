@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import math
 import types
 import typing
 from pathlib import Path
@@ -16,6 +17,9 @@ from typing import Any
 
 from emorl.mind.controller import MindConfig
 from emorl.world.task import TaskConfig
+
+MAX_STEPS = 2**53
+"""Most control steps a run may count: step numbers stay exact in float64 columns."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -51,10 +55,21 @@ class RunConfig:
     mind: MindConfig = MindConfig()
 
     def __post_init__(self):
+        step = self.task.control_timestep
         for name in ("duration", "quick_duration", "curve_window"):
             value = getattr(self, name)
-            if not value > 0:
-                raise ValueError(f"{name} = {value!r}: must be > 0 seconds")
+            if not (math.isfinite(value) and value > 0):
+                raise ValueError(f"{name} = {value!r}: must be a finite number of seconds > 0")
+            if value < step:
+                raise ValueError(
+                    f"{name} = {value!r}: shorter than one control step ({step} s); give at"
+                    f" least {step}"
+                )
+            if value / step >= MAX_STEPS:
+                raise ValueError(
+                    f"{name} = {value!r}: more than {MAX_STEPS:.0e} control steps; give fewer"
+                    " seconds"
+                )
         if self.chunk_rows < 1:
             raise ValueError(f"chunk_rows = {self.chunk_rows!r}: must be >= 1")
 

@@ -80,6 +80,10 @@ class TaskConfig:
             value = getattr(self, field.name)
             if isinstance(value, float) and not (np.isfinite(value) and value >= 0.0):
                 raise ValueError(f"task.{field.name} = {value!r}: must be a finite number >= 0")
+        if self.spawn_rays < 1:
+            raise ValueError(
+                f"task.spawn_rays = {self.spawn_rays}: need at least 1 direction to check"
+            )
         if self.control_timestep <= 0.0:
             raise ValueError("task.control_timestep must be > 0 (seconds per control step)")
         if self.light_model not in LIGHT_MODELS:
