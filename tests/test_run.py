@@ -226,3 +226,22 @@ def test_a_run_is_marked_finished_only_after_its_summary_and_figures(tmp_path, m
     assert records.read_status(out)["state"] != folders.STATE_FINISHED
     run(replace(RunConfig(), {**changes, "figures": False, "overwrite": True}))
     assert records.read_status(out)["state"] == folders.STATE_FINISHED
+
+
+def test_overwrite_replaces_a_run_only_once_the_new_one_has_finished(tmp_path):
+    """A failed --overwrite leaves the old run exactly as it was; a finished one replaces
+    it; neither leaves a hidden sibling behind."""
+    out = tmp_path / "run"
+    base = {"quick": True, "quick_duration": 2.0, "progress": False, "figures": False,
+            "out": str(out)}  # fmt: skip
+    run(replace(RunConfig(), base))
+    before = {p.name: p.read_bytes() for p in out.iterdir() if p.is_file()}
+    with pytest.raises(SystemExit) as stop:
+        main(["run", "--quick", "--quick-duration", "2", "--no-progress", "--no-figures",
+              "--out", str(out), "--overwrite", "--task.spawn-clearance", "10"])  # fmt: skip
+    assert "lower task.spawn_clearance" in str(stop.value.code)
+    assert {p.name: p.read_bytes() for p in out.iterdir() if p.is_file()} == before
+    run(replace(RunConfig(), {**base, "seed": 3, "overwrite": True}))
+    assert records.read_json(out / folders.CONFIG_FILE)["seed"] == 3
+    assert records.read_status(out)["state"] == folders.STATE_FINISHED
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["run"]

@@ -268,6 +268,46 @@ def create_run_folder(path: Path, overwrite: bool = False) -> Path:
     return path
 
 
+def prepare_run_folder(path: Path, overwrite: bool = False) -> Path:
+    """The folder a run writes into, created empty and marked running.
+
+    Usually `path` itself (see `create_run_folder`). To overwrite an existing run it is a
+    fresh hidden sibling instead, which `commit_run_folder` swaps in only once the new run
+    has finished: a run that fails leaves the old one as it was.
+    """
+    path = Path(path)
+    if overwrite and path.is_dir() and not path.is_symlink() and any(path.iterdir()):
+        if not (path / STATUS_FILE).is_file():
+            create_run_folder(path, overwrite=True)  # refuses, in one line
+        temp = path.parent / f".{path.name}{NEW_SUFFIX}{os.getpid()}"
+        if temp.exists():
+            shutil.rmtree(temp)
+        return create_run_folder(temp)
+    return create_run_folder(path, overwrite)
+
+
+def commit_run_folder(written: Path, path: Path) -> None:
+    """Put a finished run's folder in place: the old run goes only once the new is there."""
+    if Path(written) == Path(path):
+        return
+    old = path.parent / f".{path.name}{OLD_SUFFIX}{os.getpid()}"
+    if old.exists():
+        shutil.rmtree(old)
+    path.rename(old)
+    Path(written).rename(path)
+    shutil.rmtree(old)
+
+
+def discard_run_folder(written: Path, path: Path) -> None:
+    """Drop a failed overwrite's new folder; the old run stays (nothing to do otherwise)."""
+    if Path(written) != Path(path) and Path(written).exists():
+        shutil.rmtree(written)
+
+
+NEW_SUFFIX, OLD_SUFFIX = ".new-", ".old-"
+"""Name parts of the hidden siblings of an overwrite (with the process id)."""
+
+
 # --------------------------------------------------------------------------- the schema
 
 

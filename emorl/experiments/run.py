@@ -195,31 +195,46 @@ def run_batch(
     first = configs[0]
     arena = load_arena(first.task.model or None)  # a bad model stops us here
     substeps = first.task.substeps(arena.model.opt.timestep)
-    for config, folder in zip(configs, trial_folders, strict=True):
-        records.create_run_folder(folder, overwrite=config.overwrite)
-    for b, (config, folder) in enumerate(zip(configs, trial_folders, strict=True)):
+    # Overwrites write beside the old runs and replace them only once finished.
+    written = [
+        records.prepare_run_folder(folder, overwrite=config.overwrite)
+        for config, folder in zip(configs, trial_folders, strict=True)
+    ]
+    for b, (config, folder) in enumerate(zip(configs, written, strict=True)):
         records.write_json(folder / folders.CONFIG_FILE, to_dict(config))
         records.write_json(folder / folders.METADATA_FILE, metadata(config, arena, len(configs), b))
         (folder / folders.MODEL_FILE).write_text(arena.xml)
     if on_start is not None:
-        for folder in trial_folders:
+        for folder in written:
             on_start(folder)
     batch = None
     try:
-        batch = Batch(arena, configs, trial_folders, substeps, threads)
+        batch = Batch(arena, configs, written, substeps, threads)
         wall = batch.simulate(progress)
+        errors = batch.finish(wall)
     except BaseException as err:  # the whole batch failed: every open trial says why
         message = f"{type(err).__name__}: {' '.join(str(err).split())}"
         if batch is not None and batch.writer is not None:
             batch.writer.close_all(finished=False, error=message)
         else:
-            for folder in trial_folders:
-                records.write_status(folder, folders.STATE_FAILED, error=message)
+            for folder in written:
+                if not records.run_is_finished(folder):
+                    records.write_status(folder, folders.STATE_FAILED, error=message)
+        for new, folder in zip(written, trial_folders, strict=True):
+            if records.run_is_finished(new):  # finished before the failure: keep it
+                records.commit_run_folder(new, folder)
+            else:
+                records.discard_run_folder(new, folder)
         raise
     finally:
         if batch is not None:
             batch.robots.close()
-    return batch.finish(wall)
+    for new, folder, error in zip(written, trial_folders, errors, strict=True):
+        if error is None:
+            records.commit_run_folder(new, folder)
+        else:
+            records.discard_run_folder(new, folder)
+    return errors
 
 
 class Batch:
