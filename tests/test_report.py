@@ -79,3 +79,27 @@ def test_report_shows_the_comparisons_whose_two_conditions_the_sweep_has(tmp_pat
     assert any("emotion vs random" in t and "not reproduced" in t for t in claims)
     assert any("timed-discount vs random" in t and "| reproduced" in t for t in claims)
     assert not any("every-step" in t for t in lines)  # not in this sweep: no row
+
+
+def test_corrupt_trials_are_reported_as_broken_and_the_report_goes_on(tmp_path):
+    import pytest
+
+    from emorl.cli import main
+    from emorl.experiments.sweep import SweepConfig, sweep
+
+    spec = SweepConfig(
+        out=str(tmp_path / "sweep"), grid=("mind.controller.selection=learned,random",),
+        set=("duration=4", "figures=false", "record=false"), seeds=2, backend="serial",
+        progress=False, report=False,
+    )  # fmt: skip
+    root = sweep(spec)
+    trials = sorted(root.glob("trials/*/seed-*"))
+    corrupt = ["{}", '{"deaths_per_hour": "x"}', "not json"]
+    for folder, text in zip(trials, corrupt, strict=False):
+        (folder / folders.SUMMARY_FILE).write_text(text)
+    text = report(root).read_text()
+    assert text.count("broken trial") == len(corrupt)
+    (root / folders.SWEEP_FILE).write_text(json.dumps({"spec": {}}))
+    with pytest.raises(SystemExit) as stop:
+        main(["report", str(root)])
+    assert "no list of trials" in str(stop.value.code)

@@ -22,17 +22,8 @@ from emorl.experiments import stats
 from emorl.experiments.figures import save
 from emorl.experiments.folders import FIGURES_DIR as FIGURES
 from emorl.experiments.folders import REPORT_HTML, REPORT_MD
-from emorl.experiments.results import load_results
+from emorl.experiments.results import METRICS, load_results
 from emorl.mind.emotions import MOODS
-
-METRICS = {
-    "deaths_per_hour": "deaths / h",
-    "mean_energy": "mean energy",
-    "collisions_per_hour": "collisions / h",
-    "decisions_per_hour": "decisions / h",
-    "eaten_per_hour": "energy eaten / h",
-    "emotion_changes_per_hour": "emotion changes / h",
-}
 
 
 @dataclasses.dataclass(frozen=True)

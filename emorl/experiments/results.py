@@ -26,6 +26,34 @@ def trial_folder(root: Path, entry: Any) -> Path:
     return root / folder
 
 
+METRICS = {
+    "deaths_per_hour": "deaths / h",
+    "mean_energy": "mean energy",
+    "collisions_per_hour": "collisions / h",
+    "decisions_per_hour": "decisions / h",
+    "eaten_per_hour": "energy eaten / h",
+    "emotion_changes_per_hour": "emotion changes / h",
+}
+"""The numbers of summary.json the report compares, with their labels."""
+SUMMARY_TABLES = {"learning_curve": list, "time_per_emotion": dict}
+"""Fields of summary.json the report reads as a list or a table."""
+
+
+def summary_problem(summary: Any) -> str | None:
+    """Why a summary.json cannot be reported (None if it can): a corrupt or edited file
+    makes its trial broken in the report instead of crashing it."""
+    if not isinstance(summary, dict):
+        return "summary.json is not a table of fields"
+    for name in METRICS:
+        value = summary.get(name)
+        if isinstance(value, bool) or not isinstance(value, int | float):
+            return f"summary.json field {name!r} is {value!r}, not a number"
+    for name, kind in SUMMARY_TABLES.items():
+        if not isinstance(summary.get(name), kind):
+            return f"summary.json field {name!r} is missing or not a {kind.__name__}"
+    return None
+
+
 def load_results(root: Path) -> list[dict[str, Any]]:
     """Every trial of a sweep folder with its summary or its error (for the report)."""
     root = Path(root)
@@ -43,7 +71,15 @@ def load_results(root: Path) -> list[dict[str, Any]]:
             out.append(item)
             continue
         if status.get("state") == folders.STATE_FINISHED:
-            item["summary"] = records.read_json(folder / folders.SUMMARY_FILE)
+            try:
+                summary = records.read_json(folder / folders.SUMMARY_FILE)
+                problem = summary_problem(summary)
+            except records.RunFolderError as err:
+                problem = str(err)
+            if problem is None:
+                item["summary"] = summary
+            else:
+                item["error"] = f"broken trial: {problem}"
         else:
             item["error"] = status.get("error") or f"trial {status.get('state')}"
         out.append(item)
