@@ -89,6 +89,11 @@ def assert_rows_match(table: pa.Table, run: int, steps: range) -> None:
         np.testing.assert_array_equal(column_block(table, key), [v[key][run] for v in expected])
 
 
+def progress(status: dict) -> dict:
+    """How far a run got, without which process wrote it (pid, host, start)."""
+    return {key: status[key] for key in ("state", "error", "rows")}
+
+
 def test_round_trip_keeps_values_and_dtypes(tmp_path):
     paths = finished_runs(tmp_path, 25)
     for run, folder in enumerate(paths):
@@ -164,11 +169,11 @@ def test_a_failed_run_keeps_its_rows_and_its_companion_goes_on(tmp_path):
     writer.close_all()
 
     status = read_status(paths[0])
-    assert status == {"state": "failed", "error": "physics blew up", "rows": 15}
+    assert progress(status) == {"state": "failed", "error": "physics blew up", "rows": 15}
     assert not (paths[0] / ROLLOUT_FILE).exists()
     assert_rows_match(load_rollout(paths[0]), 0, range(15))
     assert not run_is_finished(paths[0])
-    assert read_status(paths[1]) == {"state": "finished", "error": None, "rows": 22}
+    assert progress(read_status(paths[1])) == {"state": "finished", "error": None, "rows": 22}
     assert_rows_match(load_rollout(paths[1]), 1, range(22))
 
 
@@ -176,7 +181,11 @@ def test_failing_every_run_marks_them_failed_and_keeps_rows(tmp_path):
     paths = folders(tmp_path)
     write_rows(paths, 15).close_all(finished=False, error="RuntimeError: stop")
     for run, folder in enumerate(paths):
-        assert read_status(folder) == {"state": "failed", "error": "RuntimeError: stop", "rows": 15}
+        assert progress(read_status(folder)) == {
+            "state": "failed",
+            "error": "RuntimeError: stop",
+            "rows": 15,
+        }
         assert_rows_match(load_rollout(folder), run, range(15))
 
 
@@ -184,7 +193,7 @@ def test_finished_run_has_one_merged_rollout(tmp_path):
     for run, folder in enumerate(finished_runs(tmp_path, 35)):
         assert (folder / ROLLOUT_FILE).is_file()
         assert not (folder / PARTS_DIR).exists()
-        assert read_status(folder) == {"state": "finished", "error": None, "rows": 35}
+        assert progress(read_status(folder)) == {"state": "finished", "error": None, "rows": 35}
         assert run_is_finished(folder)
         assert_rows_match(load_rollout(folder), run, range(35))
 
@@ -253,7 +262,7 @@ def test_create_run_folder_overwrites_a_run_folder(tmp_path):
     create_run_folder(folder, overwrite=True)
 
     assert sorted(os.listdir(folder)) == [STATUS_FILE]
-    assert read_status(folder) == {"state": "running", "error": None, "rows": 0}
+    assert progress(read_status(folder)) == {"state": "running", "error": None, "rows": 0}
 
 
 def test_create_run_folder_will_not_overwrite_other_folders(tmp_path):

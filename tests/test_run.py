@@ -119,7 +119,12 @@ def test_a_killed_run_leaves_a_readable_rollout_and_says_it_did_not_finish(tmp_p
         os.kill(child.pid, signal.SIGKILL)
         child.wait()
     assert not records.run_is_finished(folder)
-    assert records.read_status(folder)["state"] == "running"
+    status = records.read_status(folder)
+    assert status["state"] == "running" and status["pid"] == child.pid
+    # The status names its writer, so every reader can tell it was killed.
+    assert not records.writer_alive(status)
+    assert records.describe_state(status).startswith(f"stopped: its process ({child.pid})")
+    assert records.writer_alive(records.read_status(folder) | records.writer())  # this one
     table = records.load_rollout(folder)
     assert table.num_rows >= 100 and table.num_rows % 50 == 0
     assert table.column("step").to_pylist() == list(range(table.num_rows))

@@ -40,6 +40,7 @@ from emorl.experiments.folders import (
     STATE_RUNNING,
     STATUS_FILE,
 )
+from emorl.experiments.process import writer, writer_alive
 from emorl.mind.emotions import EMOTIONS, MOODS
 from emorl.mind.sensations import SENSATIONS
 
@@ -191,9 +192,16 @@ def write_status(
     """Record how far a run got, for resuming sweeps and for viewers following it live."""
     if state not in RUN_STATES:
         raise ValueError(f"run state {state!r} is not one of {', '.join(RUN_STATES)}")
-    status = {"state": state, "error": error, "rows": int(rows)}
+    status = {"state": state, "error": error, "rows": int(rows), **writer()}
     write_json(Path(folder) / STATUS_FILE, status)
     return status
+
+
+def describe_state(status: dict[str, Any]) -> str:
+    """A run's state in words: running, finished, failed, or stopped (killed)."""
+    if status["state"] == STATE_RUNNING and not writer_alive(status):
+        return f"stopped: its process ({status['pid']}) is gone after {status['rows']} rows"
+    return status["state"]
 
 
 def read_status(folder: Path) -> dict[str, Any]:

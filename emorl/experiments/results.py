@@ -81,6 +81,6 @@ def load_results(root: Path) -> list[dict[str, Any]]:
             else:
                 item["error"] = f"broken trial: {problem}"
         else:
-            item["error"] = status.get("error") or f"trial {status.get('state')}"
+            item["error"] = status.get("error") or f"trial {records.describe_state(status)}"
         out.append(item)
     return out

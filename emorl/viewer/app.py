@@ -20,6 +20,7 @@ from pathlib import Path
 import numpy as np
 import viser
 
+from emorl.experiments import records
 from emorl.experiments.records import RunFolderError
 from emorl.viewer.data import (
     EVENT_KINDS,
@@ -442,7 +443,7 @@ class ViewerApp:
                 if not replay.running:
                     self.following = False
                 self._sync_run_widgets()
-                self._note("" if replay.running else f"run {replay.status['state']}")
+                self._note("" if replay.running else f"run {records.describe_state(replay.status)}")
                 self._show(replay.n - 1 if self.following else self.frame, user=False)
             if not replay.running:
                 self._run_ended()

@@ -64,7 +64,8 @@ class Replay:
 
     @property
     def running(self) -> bool:
-        return self.status["state"] == folders.STATE_RUNNING
+        """Still being written: marked running, and its process alive."""
+        return self.status["state"] == folders.STATE_RUNNING and records.writer_alive(self.status)
 
     def names(self, prefix: str) -> list[str]:
         """Names after `prefix_` in column order: names('emotion') -> ['happiness', ...]."""

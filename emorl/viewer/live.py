@@ -23,6 +23,7 @@ from emorl.experiments.folders import (
     STATUS_FILE,
 )
 from emorl.experiments.folders import STATE_RUNNING as RUNNING
+from emorl.experiments.process import writer_alive
 
 _PRIORITY = 0
 """sched_param priority: the only value SCHED_IDLE and SCHED_OTHER accept."""
@@ -95,6 +96,11 @@ def wait_for_rows(
             has_rows = (folder / ROLLOUT_FILE).exists() or any((folder / PARTS_DIR).glob(PART_GLOB))
             if has_rows and (folder / MODEL_FILE).is_file():
                 return  # the viewer checks every file properly when it loads them
+            if status.get("state") == RUNNING and not writer_alive(status):
+                _fail(
+                    f"{folder}: the run's process ({status.get('pid')}) is gone and it wrote"
+                    " no rollout rows; nothing to show"
+                )
             if status.get("state") != RUNNING:
                 _fail(
                     f"{folder}: the run is {status.get('state')} with no rollout rows"
