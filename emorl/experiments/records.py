@@ -301,9 +301,11 @@ def commit_run_folder(written: Path, path: Path) -> None:
     old = path.parent / f".{path.name}{OLD_SUFFIX}{os.getpid()}"
     if old.exists():
         shutil.rmtree(old)
-    path.rename(old)
+    if path.exists():  # (someone may have removed the old run meanwhile)
+        path.rename(old)
     Path(written).rename(path)
-    shutil.rmtree(old)
+    if old.exists():
+        shutil.rmtree(old)
 
 
 def discard_run_folder(written: Path, path: Path) -> None:
