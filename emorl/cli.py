@@ -140,6 +140,8 @@ def main(argv: list[str] | None = None) -> None:
 
     try:
         COMMANDS[command](rest)
+    except KeyboardInterrupt:  # Ctrl-C outside a run's loop (a run keeps its partial summary)
+        sys.exit(f"emorl {command}: interrupted; what finished is kept, and a rerun resumes")
     except BrokenPipeError:  # `emorl run --help | head`: the reader left; nothing to say
         sys.stderr.close()
         sys.exit(1)

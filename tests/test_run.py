@@ -250,3 +250,28 @@ def test_overwrite_replaces_a_run_only_once_the_new_one_has_finished(tmp_path):
     assert records.read_json(out / folders.CONFIG_FILE)["seed"] == 3
     assert records.read_status(out)["state"] == folders.STATE_FINISHED
     assert sorted(p.name for p in tmp_path.iterdir()) == ["run"]
+
+
+def test_ctrl_c_stops_a_run_cleanly_with_a_partial_summary(tmp_path):
+    folder = tmp_path / "interrupted"
+    command = [sys.executable, "-m", "emorl.cli", "run", "--out", str(folder), "--duration",
+               "600", "--chunk-rows", "50", "--no-progress", "--no-figures"]  # fmt: skip
+    child = subprocess.Popen(command, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    deadline = time.time() + 60
+    while time.time() < deadline:
+        if (folder / folders.STATUS_FILE).exists() and records.read_status(folder)["rows"] >= 100:
+            break
+        time.sleep(0.2)
+    else:
+        child.kill()
+        pytest.fail("the run wrote no rows in 60 s")
+    child.send_signal(signal.SIGINT)
+    _, stderr = child.communicate(timeout=60)
+    assert child.returncode == 1
+    assert len(stderr.strip().splitlines()) == 1 and "interrupted at t = " in stderr, stderr
+    assert "Traceback" not in stderr
+    status = records.read_status(folder)
+    assert status["state"] == folders.STATE_FAILED and "partial summary" in status["error"]
+    summary = records.read_json(folder / folders.SUMMARY_FILE)
+    assert 0.0 < summary["simulated_seconds"] < 600.0
+    assert records.load_rollout(folder).num_rows >= 100

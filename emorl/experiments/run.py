@@ -270,6 +270,8 @@ class Batch:
         self.errors: list[str | None] = [None] * len(configs)
         """Why each trial stopped early (None while it runs)."""
         self.running = np.ones(len(configs), dtype=bool)
+        self.interrupted: float | None = None
+        """Simulated seconds at which the user stopped the batch (Ctrl-C), if they did."""
 
     def simulate(self, progress: bool | Callable[[int], None]) -> float:
         """The control loop for the whole run length; returns the wall-clock seconds."""
@@ -281,11 +283,14 @@ class Batch:
         # A trial that fails goes on being computed beside the others, on its last readings,
         # and its numbers may overflow: that is reported once, as its error, not as warnings.
         with np.errstate(all="ignore"):
-            for step in range(self.steps):
-                m = self.step(step)
-                if not self.running.any():
-                    break
-                self._progress(step, bar, progress, m)
+            try:
+                for step in range(self.steps):
+                    m = self.step(step)
+                    if not self.running.any():
+                        break
+                    self._progress(step, bar, progress, m)
+            except KeyboardInterrupt:  # Ctrl-C: stop here, keep what was simulated
+                self.interrupted = self.tally.steps * self.rules.dt
         if bar is not None:
             bar.update(self.steps * n - bar.n)
             bar.close()
@@ -372,6 +377,13 @@ class Batch:
                     "robot_steps_per_second": robot_steps / max(wall, 1e-9),
                 },
             )
+            if self.interrupted is not None:  # a partial run: kept, but not finished
+                self.errors[b] = (
+                    f"interrupted at t = {self.interrupted:.1f} s: the rollout so far and a"
+                    " partial summary are kept; run it again to finish"
+                )
+                records.write_status(folder, folders.STATE_FAILED, rows, self.errors[b])
+                continue
             if config.figures:
                 from emorl.experiments.figures import draw  # matplotlib only when drawing
 
