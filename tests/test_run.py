@@ -256,7 +256,12 @@ def test_ctrl_c_stops_a_run_cleanly_with_a_partial_summary(tmp_path):
     folder = tmp_path / "interrupted"
     command = [sys.executable, "-m", "emorl.cli", "run", "--out", str(folder), "--duration",
                "600", "--chunk-rows", "50", "--no-progress", "--no-figures"]  # fmt: skip
-    child = subprocess.Popen(command, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    # A shell's background jobs inherit SIGINT ignored (CI may run us so): give the child
+    # the default, as a terminal's Ctrl-C would find it.
+    child = subprocess.Popen(
+        command, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
+        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
+    )  # fmt: skip
     deadline = time.time() + 60
     while time.time() < deadline:
         if (folder / folders.STATUS_FILE).exists() and records.read_status(folder)["rows"] >= 100:
