@@ -58,72 +58,10 @@ def _assert_passes(rig: fidelity.Rig, check: fidelity.Check) -> None:
 # --- Fidelity ---------------------------------------------------------------------------
 
 
-@pytest.mark.parametrize("check", _rows("straight"), ids=lambda c: c.name)
-def test_straight_speed_within_5_percent(rig, check):
-    _assert_passes(rig, check)
-
-
-@pytest.mark.parametrize("check", _rows("spin"), ids=lambda c: c.name)
-def test_spin_rate_within_10_percent(rig, check):
-    _assert_passes(rig, check)
-
-
-@pytest.mark.parametrize("check", _rows("ir_clean", "ir_noisy"), ids=lambda c: c.name)
-def test_ir_curve_against_khepera_simulator(rig, check):
-    _assert_passes(rig, check)
-
-
-@pytest.mark.parametrize("check", _rows("ir_bearing"), ids=lambda c: c.name)
-def test_ir_sees_a_lamp_at_every_bearing(rig, check):
-    _assert_passes(rig, check)
-
-
-@pytest.mark.parametrize("check", _rows("ir_incidence"), ids=lambda c: c.name)
-def test_ir_falls_off_as_the_cosine_of_incidence(rig, check):
-    _assert_passes(rig, check)
-
-
-LIGHT_MANOEUVRES = {m for m in fidelity.MANOEUVRES if m.startswith("light")} - {
-    "light_simulator",
-    "light_50w",
-    "light_angle",
-}
-
-
-@pytest.mark.parametrize("check", _rows(*LIGHT_MANOEUVRES), ids=lambda c: c.name)
-def test_light_proxy_monotone_bright_dark_and_occluded(rig, check):
-    _assert_passes(rig, check)
-
-
-@pytest.mark.parametrize("check", _rows("light_50w"), ids=lambda c: c.name)
-def test_light_on_axis_against_the_khepera_ii_table(rig, check):
-    _assert_passes(rig, check)
-
-
-@pytest.mark.parametrize("check", _rows("light_angle"), ids=lambda c: c.name)
-def test_light_off_axis_as_the_khepera_simulator(rig, check):
-    _assert_passes(rig, check)
-
-
-@pytest.mark.parametrize("check", _rows("light_simulator"), ids=lambda c: c.name)
-def test_light_khepera_simulator_formula(rig, check):
-    _assert_passes(rig, check)
-
-
-@pytest.mark.parametrize("check", _rows("penumbra"), ids=lambda c: c.name)
-def test_a_wall_end_casts_a_penumbra(rig, check):
-    _assert_passes(rig, check)
-
-
-@pytest.mark.parametrize("check", _rows("stall"), ids=lambda c: c.name)
-def test_stalled_wheel_encoders_do_not_creep(rig, check):
-    _assert_passes(rig, check)
-
-
-@pytest.mark.parametrize(
-    "check", _rows("wall_depth", "wall_tilt", "wall_reverse"), ids=lambda c: c.name
-)
-def test_a_wall_holds_the_robot_and_lets_it_back_off(rig, check):
+@pytest.mark.parametrize("check", fidelity.table(), ids=lambda c: c.name)
+def test_fidelity_row_is_within_its_reference(rig, check):
+    """Every row of the one fidelity table: motion, IR and light curves, penumbra, stall and
+    wall push, each against its source and tolerance (emorl fidelity prints the same)."""
     _assert_passes(rig, check)
 
 

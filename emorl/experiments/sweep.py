@@ -175,9 +175,9 @@ def conditions(spec: SweepConfig) -> dict[str, dict[str, Any]]:
     if not spec.grid:
         raise ValueError("empty grid: give --grid FIELD=V1,V2 (or --preset paper)")
     axes = []
-    _once([_parse_item(item, "grid item")[0] for item in spec.grid], "--grid")
-    for item in spec.grid:
-        path, values = _parse_item(item, "grid item")
+    items = [(item, *_parse_item(item, "grid item")) for item in spec.grid]
+    _once([path for _, path, _ in items], "--grid")
+    for item, path, values in items:
         options = [v for v in values.split(",") if v]
         if not options:
             raise ValueError(f"grid item {item!r} has no values")
@@ -194,9 +194,9 @@ def plan(spec: SweepConfig) -> list[Trial]:
     if spec.seeds < 1:
         raise ValueError(f"seeds = {spec.seeds}: need at least 1 seed per condition")
     fixed = {}
-    _once([_parse_item(item, "setting")[0] for item in spec.set], "--set")
-    for item in spec.set:
-        path, text = _parse_item(item, "setting")
+    settings = [_parse_item(item, "setting") for item in spec.set]
+    _once([path for path, _ in settings], "--set")
+    for path, text in settings:
         fixed[path] = _typed(path, text)
     trials = []
     root = Path(spec.out)
@@ -413,13 +413,14 @@ def sweep(spec: SweepConfig) -> Path:
 
     trials = plan(spec)
     root = Path(spec.out)
-    _protect(root, spec, conditions(spec))
+    grid = conditions(spec)
+    _protect(root, spec, grid)
     root.mkdir(parents=True, exist_ok=True)
     records.write_json(
         root / folders.SWEEP_FILE,
         {
             "spec": dataclasses.asdict(spec),
-            "conditions": conditions(spec),
+            "conditions": grid,
             "trials": [
                 {"condition": t.condition, "seed": t.seed,
                  "folder": str(Path(t.folder).relative_to(root))}
