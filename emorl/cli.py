@@ -1,41 +1,80 @@
-"""The `emorl` command: run, sweep, report and view, with options built from the configs.
+"""The `emorl` command: run, sweep, report, figures, view and fidelity.
 
-Options are the fields of the config dataclasses (`--mind.controller.reward`,
-`--seeds`); `--help` shows them with their docstrings (rendered by tyro).
-Bad input stops with one line naming the option and what is allowed.
+One tyro parser reads every command: the options of `run` are the fields of `RunConfig`
+(`--mind.controller.reward`), those of `sweep` the fields of `SweepConfig`, and so on;
+`--help` shows them with their docstrings. Bad input stops with one line naming the
+option and what is allowed (`emorl.options`).
 """
 
 from __future__ import annotations
 
+import dataclasses
 import sys
 from pathlib import Path
+from typing import Annotated, Any, Union
 
 import tyro
 
-from emorl.experiments import folders
-from emorl.experiments.config import RunConfig, parse_cli, replace
+from emorl.options import parse
 
-USAGE = """usage: emorl COMMAND [options]
-
-commands:
-  run      one headless run of the task under the mind; writes a run folder
-  sweep    conditions x seeds in batches, in parallel (local processes, serial or Ray),
-           then a report
-  report   the claims report (Markdown, HTML, figures) of a sweep folder
-  figures  draw the figures of a run folder, or of every finished trial of a sweep
-  view     browse a run or sweep folder in a web viewer (viser)
-  fidelity the simulated Khepera against reference curves: a table and one figure per
-           curve (exit 1 if any row misses)
-
-`emorl COMMAND --help` lists the options of a command."""
+PROG = "emorl"
+DESCRIPTION = (
+    "The experiments of Gadanho and Hallam on emotions in robot learning, in MuJoCo."
+    " `emorl COMMAND --help` lists a command's options."
+)
 
 
-def run_command(args: list[str]) -> None:
+@dataclasses.dataclass(frozen=True)
+class ReportOptions:
+    """The claims report (Markdown, HTML, figures) of a sweep folder."""
+
+    sweep: tyro.conf.Positional[Path]
+    """A sweep folder (written by emorl sweep)."""
+    out: Path | None = None
+    """Folder for report.md, report.html and the figures; default: the sweep folder."""
+
+
+@dataclasses.dataclass(frozen=True)
+class FiguresOptions:
+    """Draw the figures of a run folder, or of every finished trial of a sweep."""
+
+    folder: tyro.conf.Positional[Path]
+    """A finished run folder, or a sweep folder."""
+
+
+def commands() -> tuple[Any, dict[type, Any]]:
+    """The subcommands as one tyro union (each a config dataclass and its defaults), and
+    each command's handler by the type of its parsed options."""
+    from emorl.experiments.config import RunConfig
+    from emorl.experiments.sweep import SweepConfig
+    from emorl.viewer.cli import ViewOptions
+    from emorl.world.fidelity import FidelityOptions
+
+    def sub(name: str, kind: type, default: Any = None, about: str = "") -> Any:
+        return Annotated[kind, tyro.conf.subcommand(name, default=default, description=about)]
+
+    union = Union[  # noqa: UP007 -- tyro reads the subcommands from a typing.Union
+        sub("run", RunConfig, RunConfig(), "One headless run; writes a run folder."),
+        sub("sweep", SweepConfig, SweepConfig(), "Conditions x seeds in batches, then a report."),
+        sub("report", ReportOptions, about=ReportOptions.__doc__),
+        sub("figures", FiguresOptions, about=FiguresOptions.__doc__),
+        sub("view", ViewOptions, about=ViewOptions.__doc__),
+        sub("fidelity", FidelityOptions, FidelityOptions(), FidelityOptions.__doc__),
+    ]
+    handlers = {
+        RunConfig: run_command,
+        SweepConfig: sweep_command,
+        ReportOptions: report_command,
+        FiguresOptions: figures_command,
+        ViewOptions: view_command,
+        FidelityOptions: fidelity_command,
+    }
+    return union, handlers
+
+
+def run_command(config: Any) -> None:
     from emorl.experiments.run import run
 
-    if "-h" in args or "--help" in args:
-        tyro.cli(RunConfig, args=["--help"], prog="emorl run")
-    config = replace(RunConfig(), parse_cli(args, RunConfig, "run"))
     viewers = []
     on_start = None
     if config.view:
@@ -54,47 +93,32 @@ def run_command(args: list[str]) -> None:
             viewer.terminate()
 
 
-def sweep_command(args: list[str]) -> None:
-    from emorl.experiments.sweep import SweepConfig, sweep
+def sweep_command(spec: Any) -> None:
+    from emorl.experiments.sweep import sweep
 
-    if "-h" in args or "--help" in args:
-        tyro.cli(SweepConfig, args=["--help"], prog="emorl sweep")
-    spec = replace(SweepConfig(), parse_cli(args, SweepConfig, "sweep"))
     root = sweep(spec)
     print(f"sweep folder: {root}")
     if spec.report:
         print(f"report: {root / 'report.md'}")
 
 
-def report_command(args: list[str]) -> None:
+def report_command(options: ReportOptions) -> None:
+    from emorl.experiments import folders
     from emorl.experiments.report import report
 
-    if not args or args[0] in ("-h", "--help"):
-        print("usage: emorl report SWEEP_FOLDER [--out FOLDER]")
-        return
-    root, rest, out = Path(args[0]), list(args[1:]), None
-    if args[0].startswith("--"):
-        raise ValueError(f"{args[0]}: the sweep folder comes first (emorl report SWEEP [--out F])")
-    while rest:
-        option = rest.pop(0)
-        if option != "--out":
-            raise ValueError(f"unknown option {option!r} (emorl report SWEEP [--out FOLDER])")
-        if not rest or rest[0].startswith("--"):
-            raise ValueError("option --out needs a folder (emorl report SWEEP --out FOLDER)")
-        out = Path(rest.pop(0))
-    if not (root / folders.SWEEP_FILE).is_file():
-        raise ValueError(f"{root}: not a sweep folder (no sweep.json); run emorl sweep first")
-    print(f"report: {report(root, out)}")
+    if not (options.sweep / folders.SWEEP_FILE).is_file():
+        raise ValueError(
+            f"{options.sweep}: not a sweep folder (no sweep.json); run emorl sweep first"
+        )
+    print(f"report: {report(options.sweep, options.out)}")
 
 
-def figures_command(args: list[str]) -> None:
+def figures_command(options: FiguresOptions) -> None:
+    from emorl.experiments import folders
     from emorl.experiments.figures import draw
     from emorl.experiments.results import load_results
 
-    if len(args) != 1 or args[0] in ("-h", "--help"):
-        print("usage: emorl figures RUN_OR_SWEEP_FOLDER")
-        return
-    root = Path(args[0])
+    root = options.folder
     if (root / folders.SWEEP_FILE).is_file():
         runs = [root / r["folder"] for r in load_results(root) if "summary" in r]
     elif (root / folders.SUMMARY_FILE).is_file():
@@ -106,53 +130,41 @@ def figures_command(args: list[str]) -> None:
     print(f"figures of {len(runs)} run(s) drawn")
 
 
-def view_command(args: list[str]) -> None:
-    from emorl.viewer.cli import main as view_main
+def view_command(options: Any) -> None:
+    from emorl.viewer.cli import view
 
-    view_main(args)
+    view(options)
 
 
-def fidelity_command(args: list[str]) -> None:
+def fidelity_command(options: Any) -> None:
     from emorl.world.fidelity import main as fidelity_main
 
-    sys.exit(fidelity_main(args))
-
-
-COMMANDS = {
-    "run": run_command,
-    "sweep": sweep_command,
-    "report": report_command,
-    "figures": figures_command,
-    "view": view_command,
-    "fidelity": fidelity_command,
-}
+    sys.exit(fidelity_main(options))
 
 
 def main(argv: list[str] | None = None) -> None:
-    argv = sys.argv[1:] if argv is None else argv
-    if not argv or argv[0] in ("-h", "--help"):
-        print(USAGE)
-        return
-    command, rest = argv[0], argv[1:]
-    if command not in COMMANDS:
-        sys.exit(f"emorl: unknown command {command!r}; choose one of: {', '.join(COMMANDS)}")
+    """`emorl COMMAND [options]`: parse, run the command; every failure is one line."""
+    argv = sys.argv[1:] if argv is None else list(argv)
+    name = f"{PROG} {argv[0]}" if argv and not argv[0].startswith("-") else PROG
     from emorl.experiments.run import TrialFailed
 
     try:
-        COMMANDS[command](rest)
+        union, handlers = commands()
+        options = parse(union, argv, prog=PROG, description=DESCRIPTION)
+        handlers[type(options)](options)
     except KeyboardInterrupt:  # Ctrl-C outside a run's loop (a run keeps its partial summary)
-        sys.exit(f"emorl {command}: interrupted; what finished is kept, and a rerun resumes")
+        sys.exit(f"{name}: interrupted; what finished is kept, and a rerun resumes")
     except BrokenPipeError:  # `emorl run --help | head`: the reader left; nothing to say
         sys.stderr.close()
         sys.exit(1)
     except MemoryError:
         sys.exit(
-            f"emorl {command}: out of memory: lower --chunk-rows, --mind.learner.replay-size,"
+            f"{name}: out of memory: lower --chunk-rows, --mind.learner.replay-size,"
             " --mind.learner.hidden-units or the batch size"
         )
     except (ValueError, OSError, TrialFailed) as err:  # one line, nothing written is lost
         message = " ".join(str(err).split()) or type(err).__name__
-        sys.exit(f"emorl {command}: {message}")
+        sys.exit(f"{name}: {message}")
 
 
 if __name__ == "__main__":

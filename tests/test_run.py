@@ -11,8 +11,9 @@ import pytest
 
 from emorl.cli import main
 from emorl.experiments import folders, kernels, records
-from emorl.experiments.config import RunConfig, parse_cli, replace
+from emorl.experiments.config import RunConfig, replace
 from emorl.experiments.run import run
+from emorl.options import parse
 
 QUICK = {"quick": True, "quick_duration": 10.0, "progress": False, "chunk_rows": 100}
 
@@ -137,12 +138,12 @@ def test_a_killed_run_leaves_a_readable_rollout_and_says_it_did_not_finish(tmp_p
         (["--reward", "x"], "did you mean --mind.controller.reward"),
         (["--mind.controller.reward", "foo"], "choose one of emotion, sensation"),
         (["--mind.controller.trigger", "sometimes"], "choose one of emotion, interval, step"),
-        (["--seed", "abc"], "--seed 'abc': must be an integer"),
-        (["--duration", "-5"], "duration = -5.0: must be a finite number of seconds > 0"),
-        (["--duration", "inf"], "duration = inf: must be a finite number"),
+        (["--seed", "abc"], "--seed 'abc' is not an integer"),
+        (["--duration", "-5"], "--duration -5.0: must be a finite number of seconds > 0"),
+        (["--duration", "inf"], "--duration inf: must be a finite number"),
         (["--duration", "1e308"], "control steps; give fewer seconds"),
         (["--duration", "1e-9"], "shorter than one control step (0.02 s)"),
-        (["--task.spawn-rays", "0"], "task.spawn_rays = 0: need at least 1 direction"),
+        (["--task.spawn-rays", "0"], "--task.spawn-rays 0: need at least 1 direction"),
         (["--task.model", "missing.xml"], "missing.xml: file not found"),
     ],
 )
@@ -173,11 +174,13 @@ def test_the_command_line_prints_the_error_on_one_line_of_stderr(tmp_path):
     assert result.returncode == 1
     assert result.stderr.strip() == (
         "emorl run: --mind.controller.reward 'x': choose one of emotion, sensation"
+        " (emorl run --help lists the options)"
     )
 
 
 def test_every_config_field_is_an_option():
-    changes = parse_cli(
+    config = parse(
+        RunConfig,
         [
             "--mind.learner.temperature",
             "0.3",
@@ -186,9 +189,10 @@ def test_every_config_field_is_an_option():
             "khepera-simulator",
             "--mind.controller.actions",
             "[[1, 1], [0.5, -0.5]]",
-        ]
+        ],
+        prog="emorl run",
+        default=RunConfig(),
     )
-    config = replace(RunConfig(), changes)
     assert config.mind.learner.temperature == 0.3 and config.record is False
     assert config.task.light_model == "khepera-simulator"
     assert config.mind.controller.actions == ((1.0, 1.0), (0.5, -0.5))

@@ -97,7 +97,7 @@ def test_a_failing_trial_is_recorded_and_the_sweep_goes_on(tmp_path):
         (["--grid", "seed"], "write it as FIELD=VALUE"),
         (["--grid", "seed=1", "--seeds", "0"], "need at least 1 seed"),
         (["--preset", "nope"], "unknown preset 'nope'"),
-        (["--grid", "duration=abc"], "must be a number"),
+        (["--grid", "duration=abc"], "is not a number"),
         (["--grid", "seed=5,6"], "seed cannot be set in a sweep"),
         (["--grid", "duration=5,6", "--set", "seed=7"], "seed cannot be set in a sweep"),
         (["--grid", "duration=5,6", "--set", "out=elsewhere"], "out cannot be set in a sweep"),
@@ -182,7 +182,7 @@ def test_a_sweep_whose_every_trial_fails_says_so_and_exits_non_zero(tmp_path):
 
 @pytest.mark.parametrize(
     "extra, message",
-    [(["--bogus"], "unknown option '--bogus'"), (["--out"], "option --out needs a folder")],
+    [(["--bogus"], "unknown option --bogus"), (["--out"], "option --out needs a value")],
 )
 def test_report_refuses_unknown_options_in_one_line(tmp_path, extra, message):
     with pytest.raises(SystemExit) as stop:

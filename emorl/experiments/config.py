@@ -8,7 +8,6 @@ command line, sweepable and recorded without further code.
 from __future__ import annotations
 
 import dataclasses
-import json
 import math
 import types
 import typing
@@ -156,84 +155,3 @@ def replace(config: Any, changes: dict[str, Any]) -> Any:
         else:
             updates[name] = value
     return dataclasses.replace(config, **updates)
-
-
-def parse_cli(args: list[str], cls: type = RunConfig, command: str = "run") -> dict[str, Any]:
-    """Command-line options -> {dotted field: typed value}, refusing bad input in one line.
-
-    The option names are the dataclass fields (`--mind.controller.reward emotion`,
-    `--quick`, `--no-record`); tyro renders `--help` from the same dataclasses and
-    their field docstrings. Tuples take several values, or one JSON list.
-    """
-    paths = field_paths(cls)
-    changes: dict[str, Any] = {}
-    i = 0
-    while i < len(args):
-        token = args[i]
-        i += 1
-        if not token.startswith("--"):
-            raise ValueError(f"unexpected argument {token!r}: options start with --")
-        name, has_value, inline = token[2:].partition("=")
-        path = name.replace("-", "_")
-        head, _, leaf = path.rpartition(".")
-        negated = f"{head}.{leaf[3:]}" if head else leaf[3:]
-        if leaf.startswith("no_") and paths.get(negated) is bool and not has_value:
-            changes[negated] = False
-            continue
-        if path not in paths:
-            close = [p for p in paths if p.rsplit(".", 1)[-1] == leaf]
-            hint = f"; did you mean --{close[0]}" if close else ""
-            raise ValueError(
-                f"unknown option --{name}{hint} (emorl {command} --help lists them all)"
-            )
-        kind = paths[path]
-        if kind is bool and not has_value:
-            changes[path] = True
-            continue
-        values = [inline] if has_value else []
-        while i < len(args) and not args[i].startswith("--"):
-            values.append(args[i])
-            i += 1
-        if not values:
-            raise ValueError(f"option --{name} needs a value")
-        changes[path] = _from_text(f"--{name}", kind, values)
-    return changes
-
-
-def _from_text(option: str, kind: Any, values: list[str]) -> Any:
-    """Typed value of an option from its text, or a one-line reason why not."""
-    origin = typing.get_origin(kind)
-    if origin in (tuple, list):
-        if len(values) == 1 and values[0].lstrip().startswith("["):
-            try:
-                return json.loads(values[0])
-            except json.JSONDecodeError:
-                raise ValueError(f"{option} {values[0]!r}: not a valid JSON list") from None
-        args = typing.get_args(kind)
-        item = args[0] if args and (len(args) == 2 and args[1] is Ellipsis) else None
-        if item is None or typing.get_origin(item) in (tuple, list):
-            raise ValueError(f"{option}: give the value as one JSON list, e.g. '[[1, 1]]'")
-        return [_from_text(option, item, [v]) for v in values]
-    if len(values) != 1:
-        raise ValueError(f"{option} takes one value, got {len(values)}: {' '.join(values)}")
-    text = values[0]
-    if origin is typing.Literal:
-        allowed = typing.get_args(kind)
-        if text not in allowed:
-            raise ValueError(f"{option} {text!r}: choose one of {', '.join(map(str, allowed))}")
-        return text
-    if kind is bool:
-        if text.lower() not in ("true", "false", "1", "0"):
-            raise ValueError(f"{option} {text!r}: must be true or false")
-        return text.lower() in ("true", "1")
-    if kind is int:
-        try:
-            return int(text)
-        except ValueError:
-            raise ValueError(f"{option} {text!r}: must be an integer") from None
-    if kind is float:
-        try:
-            return float(text)
-        except ValueError:
-            raise ValueError(f"{option} {text!r}: must be a number") from None
-    return text

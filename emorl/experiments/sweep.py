@@ -27,6 +27,7 @@ from emorl.experiments import folders, records
 from emorl.experiments.config import RunConfig, field_paths, replace
 from emorl.experiments.presets import PRESETS
 from emorl.experiments.results import load_results
+from emorl.options import parse_value
 from emorl.world.robots import cores
 
 Backend = Literal["process", "serial", "ray"]
@@ -153,17 +154,18 @@ CONDITION_HASH_CHARS = 8
 """Hex digits of the hash that tells apart conditions whose names needed escaping."""
 
 
-def _typed(path: str, text: str) -> Any:
-    """A value from a sweep item, typed by the field it sets (checked at once)."""
-    from emorl.experiments.config import _from_text
-
+def _typed(path: str, text: str, item: str) -> Any:
+    """A value from a sweep item, typed and checked as `emorl run --FIELD VALUE` would be."""
     paths = field_paths(RunConfig)
     if path not in paths:
         leaf = path.rsplit(".", 1)[-1]
         close = [p for p in paths if p.rsplit(".", 1)[-1] == leaf]
         hint = f"; did you mean {close[0]}" if close else ""
         raise ValueError(f"unknown config field {path!r}{hint} (emorl run --help lists them)")
-    return _from_text(path, paths[path], [text])
+    try:
+        return parse_value(RunConfig, RunConfig(), path, text)
+    except ValueError as error:
+        raise ValueError(f"{item!r}: {error}") from None
 
 
 def conditions(spec: SweepConfig) -> dict[str, dict[str, Any]]:
@@ -181,7 +183,7 @@ def conditions(spec: SweepConfig) -> dict[str, dict[str, Any]]:
         options = [v for v in values.split(",") if v]
         if not options:
             raise ValueError(f"grid item {item!r} has no values")
-        axes.append([(path, _typed(path, v), v) for v in options])
+        axes.append([(path, _typed(path, v, f"{path}={v}"), v) for v in options])
     out = {}
     for combo in itertools.product(*axes):
         name = ",".join(f"{path.rsplit('.', 1)[-1]}={text}" for path, _, text in combo)
@@ -197,7 +199,7 @@ def plan(spec: SweepConfig) -> list[Trial]:
     settings = [_parse_item(item, "setting") for item in spec.set]
     _once([path for path, _ in settings], "--set")
     for path, text in settings:
-        fixed[path] = _typed(path, text)
+        fixed[path] = _typed(path, text, f"{path}={text}")
     trials = []
     root = Path(spec.out)
     grid = conditions(spec)

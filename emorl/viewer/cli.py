@@ -2,9 +2,12 @@
 
 from __future__ import annotations
 
-import argparse
+import dataclasses
 import os
+import sys
 from pathlib import Path
+
+import tyro
 
 from emorl.viewer.defaults import DEFAULT_HOST, DEFAULT_PORT, EXPORT_FPS, EXPORT_MAX_FRAMES
 
@@ -14,72 +17,70 @@ NICE_FALLBACK = 19
 """Where idle scheduling is missing (not Linux), the lowest ordinary priority."""
 
 
-def parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(
-        prog=PROG,
-        description="Replay a run folder or browse a sweep folder in a web viewer (viser).",
-    )
-    p.add_argument("path", type=Path, help="a run folder (emorl run) or a sweep folder")
-    p.add_argument("--host", default=DEFAULT_HOST, help=f"address to bind (default {DEFAULT_HOST})")
-    p.add_argument(
-        "--port", type=int, default=DEFAULT_PORT, help=f"port (default {DEFAULT_PORT}; next free)"
-    )
-    p.add_argument(
-        "--follow",
-        action="store_true",
-        help="the run is being written: wait for its first rows, then follow it live",
-    )
-    p.add_argument(
-        "--export", type=Path, metavar="OUT.html", help="write a self-contained HTML replay"
-    )
-    p.add_argument(
-        "--export-fps",
-        type=float,
-        default=EXPORT_FPS,
-        help=f"frames per simulated second in the export (default {EXPORT_FPS:g})",
-    )
-    p.add_argument(
-        "--export-max-frames",
-        type=int,
-        default=EXPORT_MAX_FRAMES,
-        help=f"most frames in the export; fps is lowered beyond (default {EXPORT_MAX_FRAMES})",
-    )
-    p.add_argument(
-        "--background",
-        action="store_true",
-        help="yield the CPU to the run being followed (idle priority until it ends)",
-    )
-    return p
+@dataclasses.dataclass(frozen=True)
+class ViewOptions:
+    """Replay a run folder or browse a sweep folder in a web viewer (viser)."""
+
+    path: tyro.conf.Positional[Path]
+    """A run folder (emorl run) or a sweep folder (emorl sweep)."""
+    host: str = DEFAULT_HOST
+    """Address to bind; the default serves this machine only."""
+    port: int = DEFAULT_PORT
+    """Port to listen on (the next free one if it is taken)."""
+    follow: bool = False
+    """The run is being written: wait for its first rows, then follow it live."""
+    export: Path | None = None
+    """Write a self-contained HTML replay to this file instead of serving."""
+    export_fps: float = EXPORT_FPS
+    """Frames per simulated second in the export."""
+    export_max_frames: int = EXPORT_MAX_FRAMES
+    """Most frames in the export; the frame rate is lowered beyond."""
+    background: bool = False
+    """Yield the CPU to the run being followed (idle priority until it ends)."""
+
+    def __post_init__(self):
+        if not self.export_fps > 0:
+            raise ValueError(f"export_fps = {self.export_fps}: must be > 0 frames per second")
+        if self.export_max_frames < 2:
+            raise ValueError(f"export_max_frames = {self.export_max_frames}: must be >= 2")
 
 
-def main(argv: list[str]) -> None:
-    """Parse `argv` (without the program name) and view or export; errors exit in one line."""
-    args = parser().parse_args(argv)
-    if args.export_fps <= 0 or args.export_max_frames < 2:
-        raise SystemExit(f"{PROG}: --export-fps must be > 0 and --export-max-frames >= 2")
+def view(options: ViewOptions) -> None:
+    """View or export as the options say; bad input raises ValueError with one line."""
     # Light imports first: a background viewer waits for the run's first rows before it
     # loads viser and MuJoCo, and at idle priority it never takes CPU from the run.
     from emorl.experiments.folders import SWEEP_FILE
     from emorl.viewer.live import idle_priority, normal_priority, wait_for_rows
     from emorl.viewer.style import PlaybackStyle
 
-    if args.background and not idle_priority():
+    if options.background and not idle_priority():
         os.nice(NICE_FALLBACK)
+    path = options.path
     try:
-        if args.follow and args.export is None and not (args.path / SWEEP_FILE).is_file():
+        if options.follow and options.export is None and not (path / SWEEP_FILE).is_file():
             playback = PlaybackStyle()
-            wait_for_rows(args.path, playback.follow_poll_seconds, playback.appear_timeout_seconds)
+            wait_for_rows(path, playback.follow_poll_seconds, playback.appear_timeout_seconds)
         from emorl.viewer.app import export_html, serve
 
-        if args.export is not None:
-            out = export_html(args.path, args.export, args.export_fps, args.export_max_frames)
+        if options.export is not None:
+            out = export_html(path, options.export, options.export_fps, options.export_max_frames)
             print(f"{PROG}: wrote {out} ({out.stat().st_size / BYTES_PER_MB:.1f} MB)")
             return
-        on_run_end = normal_priority if args.background else None
-        app = serve(args.path, host=args.host, port=args.port, on_run_end=on_run_end)
-    except (ValueError, OSError) as error:  # bad input; RunFolderError is a ValueError
-        raise SystemExit(f"{PROG}: {' '.join(str(error).split())}") from None
+        on_run_end = normal_priority if options.background else None
+        app = serve(path, host=options.host, port=options.port, on_run_end=on_run_end)
     except KeyboardInterrupt:
         return
-    print(f"{PROG}: serving {args.path} at {app.url} (Ctrl-C to stop)", flush=True)
+    print(f"{PROG}: serving {path} at {app.url} (Ctrl-C to stop)", flush=True)
     app.wait()
+
+
+def main(argv: list[str] | None = None) -> None:
+    """`python -m emorl.viewer`: the same command as `emorl view`, without loading the
+    rest of emorl first (a background viewer starts light); errors exit in one line."""
+    from emorl.options import parse
+
+    argv = sys.argv[1:] if argv is None else list(argv)
+    try:
+        view(parse(ViewOptions, argv, prog=PROG))
+    except (ValueError, OSError) as error:  # bad input; RunFolderError is a ValueError
+        raise SystemExit(f"{PROG}: {' '.join(str(error).split())}") from None

@@ -14,7 +14,6 @@ section 2; rows marked "ours" state a property we require of the model.
 
 from __future__ import annotations
 
-import argparse
 import dataclasses
 import math
 import sys
@@ -1129,28 +1128,30 @@ DEFAULT_OUT = "fidelity"
 """Folder (in the current one) the figures go to unless --out names another."""
 
 
-def main(argv: Sequence[str] | None = None) -> int:
+@dataclasses.dataclass(frozen=True)
+class FidelityOptions:
+    """The simulated Khepera against reference curves: prints the table, draws one figure
+    per curve, exits 1 if any row misses."""
+
+    model: str = ""
+    """Arena MJCF to check; empty: the bundled one."""
+    seed: int = 0
+    """Seed of the task and of the sensor noise."""
+    out: Path = Path(DEFAULT_OUT)
+    """Folder for the figures."""
+
+
+def main(options: FidelityOptions) -> int:
     """`emorl fidelity`: print the table and its sources, draw the curves; 1 if a row misses.
 
     Bad input (a missing or malformed model, --out naming a file) raises ValueError with one
     line, which `emorl.cli.main` prints.
     """
-    parser = argparse.ArgumentParser(
-        prog="emorl fidelity",
-        description="The simulated Khepera against reference curves: prints the table, draws"
-        " one figure per curve, exits 1 if any row misses.",
-    )
-    parser.add_argument("--model", default="", help="arena MJCF (default: the bundled one)")
-    parser.add_argument("--seed", type=int, default=0, help="seed of the task and the noise")
-    parser.add_argument(
-        "--out", default=DEFAULT_OUT, help=f"folder for the figures (default: ./{DEFAULT_OUT})"
-    )
-    args = parser.parse_args(list(argv) if argv is not None else None)
-    out = Path(args.out)
+    out = Path(options.out)
     if out.exists() and not out.is_dir():
         raise ValueError(f"--out {out}: exists and is not a folder; name a folder for the figures")
 
-    rig = Rig(TaskConfig(model=args.model), seed=args.seed)
+    rig = Rig(TaskConfig(model=options.model), seed=options.seed)
     results = run(rig=rig)
     print(format_table(results))
 

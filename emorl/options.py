@@ -1,0 +1,249 @@
+"""Command-line options from the config dataclasses, parsed by tyro, each error one line.
+
+Every command parses its options here (`emorl run`, `sweep`, `report`, `figures`, `view`,
+`fidelity`, and a sweep's FIELD=VALUE items), so an option is spelled, typed and checked
+the same way everywhere. tyro renders `--help` from the dataclasses and their field
+docstrings; its boxed error panels are turned into one line naming the option, because a
+sweep's log or a script's stderr should read like the rest of emorl's errors.
+
+The configs validate their own values in `__post_init__`; tyro reports such an error
+against the nested config that raised it (`mind.learner`), and `one_line` names the option
+(`--mind.learner.hidden-units`) when the message starts with the field's name.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import dataclasses
+import io
+import json
+import re
+import shlex
+import typing
+from collections.abc import Sequence
+from typing import Any, TypeVar
+
+import tyro
+from tyro.constructors import ConstructorRegistry, PrimitiveConstructorSpec, PrimitiveTypeInfo
+
+T = TypeVar("T")
+
+REGISTRY = ConstructorRegistry()
+"""tyro's constructors for the types its defaults do not parse as one option."""
+
+INNER = "__tyro-dummy-inner__"
+"""tyro's name for the root of the parsed config in its error messages."""
+
+CHOICE = re.compile(r"invalid choice '(.*)' for argument '(.*)'\. Expected one of \((.*)\)\.")
+"""tyro's message for a value outside a Literal's choices."""
+
+MISSING_VALUE = re.compile(r"Missing value for argument '(.*)'\. Expected .* values?\.")
+"""tyro's message for an option given without its value."""
+
+PYTHON_MESSAGES = {
+    r"invalid literal for int\(\) with base 10: (.*)": r"\1 is not an integer",
+    r"could not convert string to float: (.*)": r"\1 is not a number",
+}
+"""Python's conversion errors, as tyro passes them on, in the words of the rest of emorl."""
+
+BOX = "│╭╮╰╯"
+RULE = "─"
+
+
+def _nested_tuple(kind: Any) -> bool:
+    """A tuple of tuples (a table such as the emotion dependencies): one JSON option."""
+    return typing.get_origin(kind) is tuple and any(
+        typing.get_origin(arg) in (tuple, list) for arg in typing.get_args(kind)
+    )
+
+
+def _tuples(value: Any) -> Any:
+    return tuple(_tuples(v) for v in value) if isinstance(value, list | tuple) else value
+
+
+def _table_from_json(args: list[str]) -> Any:
+    try:
+        value = json.loads(args[0])
+    except json.JSONDecodeError:
+        value = None
+    if not isinstance(value, list):
+        raise ValueError(f"{args[0]!r} is not a JSON list of lists, e.g. '[[1, 1], [1, -1]]'")
+    return _tuples(value)
+
+
+@REGISTRY.primitive_rule
+def _table_rule(info: PrimitiveTypeInfo) -> PrimitiveConstructorSpec | None:
+    """Tables are one JSON value (`--mind.controller.actions '[[1, 1], [1, -1]]'`), not one
+    option per row (`--mind.emotions.dependencies.0`), which tyro makes by default."""
+    if not _nested_tuple(info.type):
+        return None
+    return PrimitiveConstructorSpec(
+        nargs=1,
+        metavar="JSON",
+        instance_from_str=_table_from_json,
+        is_instance=lambda value: isinstance(value, tuple | list),
+        str_from_instance=lambda value: [json.dumps(value)],
+    )
+
+
+def parse(
+    kind: Any, args: Sequence[str], prog: str, default: Any = None, description: str = ""
+) -> Any:
+    """Parse `args` into `kind` (a config dataclass, or a union of tyro subcommands).
+
+    `--help` prints the help and exits 0; anything wrong raises ValueError with one line.
+    """
+    args = list(args)
+    command = prog
+    names = subcommands(kind)
+    if names and args and args[0] in names:
+        command = f"{prog} {args[0]}"  # a subcommand's own --help lists its options
+    elif names and args and not args[0].startswith("-"):
+        _raise(f"unknown command {args[0]!r}; choose one of {', '.join(names)}", prog)
+    errors = io.StringIO()
+    try:
+        with contextlib.redirect_stderr(errors):
+            return tyro.cli(
+                kind,
+                args=args,
+                prog=prog,
+                default=tyro.MISSING_NONPROP if default is None else default,
+                registry=REGISTRY,
+                description=description or None,
+            )
+    except SystemExit as exit:
+        if exit.code in (0, None):
+            raise
+        return _raise(one_line(errors.getvalue(), kind), command)
+
+
+def _raise(message: str, command: str) -> Any:
+    raise ValueError(f"{message} ({command} --help lists the options)")
+
+
+def one_line(panel: str, kind: Any = None) -> str:
+    """tyro's boxed error panel as one line: its message and a suggestion."""
+    title = ""
+    sections: list[list[str]] = [[]]
+    for raw in panel.splitlines():
+        raw = raw.strip()
+        if raw.startswith("╭"):
+            title = raw.strip("╭╮" + RULE + " ")
+            continue
+        line = raw.strip(BOX).strip()
+        if not line or raw.startswith("╰"):
+            continue
+        if set(line) <= set(RULE):
+            sections.append([])
+            continue
+        sections[-1].append(line)
+    body = sections[0]
+    if title == "Missing subcommand":
+        return f"give a command: {', '.join(subcommands(kind))}"
+    if title == "Required options":  # 'Missing from emorl report:', 'PATH', its help, ...
+        missing = [w for w in body[1:] if w.isupper() or w.startswith("--")]
+        return f"missing {', '.join(missing) or 'a required argument'}"
+    message = _name_option(" ".join(body) or title or "invalid command line", kind)
+    if message.startswith("Unrecognized options: "):
+        words = message.split(": ", 1)[1].split(", ")
+        options = [w for w in words if w.startswith("-")]
+        message = f"unknown option {options[0]}" if options else f"unexpected {words[0]!r}"
+    missing = MISSING_VALUE.fullmatch(message)
+    if missing:
+        message = f"option {missing.group(1)} needs a value"
+    choice = CHOICE.fullmatch(message)
+    if choice:
+        value, option, allowed = choice.groups()
+        message = f"{option} {value!r}: choose one of {allowed.replace(chr(39), '')}"
+    for section in sections[1:]:
+        if section and section[0].startswith("Perhaps you meant"):
+            options = [line.split()[0] for line in section[1:] if line.startswith("--")]
+            if options:
+                message += f"; did you mean {' or '.join(options[:3])}?"
+    return message
+
+
+def _name_option(message: str, kind: Any) -> str:
+    """'Error parsing X.mind.learner: hidden_units must be ...' -> '--mind.learner.hidden-units
+    must be ...', where the message starts with a field of the config tyro names."""
+    found = re.match(r"Error parsing ([\w.\-]+): (.*)", message)
+    if not found:
+        return message
+    where, text = found.groups()
+    for python, plain in PYTHON_MESSAGES.items():
+        text = re.sub(python, plain, text)
+    if where.startswith("-"):  # a value tyro could not convert: it names the option itself
+        return f"{where} {text}"
+    parts = [p for p in where.split(".") if p != INNER and not p[:1].isupper()]
+    prefix = ".".join(parts)
+    field = re.match(r"(?:[a-z_]+\.)*([a-z_]+)(?: = )?(.*)", text)
+    if field and _has_field(kind, prefix, field.group(1)):
+        path = f"{prefix}.{field.group(1)}" if prefix else field.group(1)
+        rest = field.group(2)
+        return f"--{path.replace('_', '-')}{'' if rest.startswith(':') else ' '}{rest}"
+    return text
+
+
+def _has_field(kind: Any, prefix: str, name: str) -> bool:
+    """Whether the config at dotted `prefix` under `kind` (or any subcommand) has `name`."""
+    for cls in _dataclasses(kind):
+        hints = typing.get_type_hints(cls, include_extras=False)
+        for part in [p for p in prefix.split(".") if p]:
+            cls = hints.get(part)
+            if not dataclasses.is_dataclass(cls):
+                break
+            hints = typing.get_type_hints(cls)
+        else:
+            if name in hints:
+                return True
+    return False
+
+
+def _dataclasses(kind: Any) -> list[type]:
+    """The config classes of a dataclass, or of each subcommand of a union."""
+    if isinstance(kind, type) and dataclasses.is_dataclass(kind):
+        return [kind]
+    if typing.get_origin(kind) is typing.Annotated:
+        return _dataclasses(typing.get_args(kind)[0])
+    return [cls for arg in typing.get_args(kind) for cls in _dataclasses(arg)]
+
+
+def subcommands(kind: Any) -> list[str]:
+    """The names of a union's tyro subcommands, in order."""
+    names = []
+    for arg in typing.get_args(kind):
+        names += [m.name for m in getattr(arg, "__metadata__", ()) if hasattr(m, "name")]
+    return names
+
+
+def parse_value(kind: type[T], default: T, path: str, text: str) -> Any:
+    """The typed value of one dotted field from text (a sweep's FIELD=VALUE item), parsed
+    as `--FIELD VALUE` would be; booleans are true/false, tuples space-separated values."""
+    option = "--" + path.replace("_", "-")
+    words = shlex.split(text) if text.strip() else [text]
+    leaf = _field_type(kind, path)
+    if leaf is bool:
+        if text.strip().lower() not in ("true", "false", "1", "0"):
+            raise ValueError(f"{path} = {text!r}: must be true or false")
+        args = [option] if text.strip().lower() in ("true", "1") else [_negated(option)]
+    elif _nested_tuple(leaf):
+        args = [option, text]
+    else:
+        args = [option, *words]
+    config = parse(kind, args, prog="emorl sweep", default=default)
+    value: Any = config
+    for part in path.split("."):
+        value = getattr(value, part)
+    return value
+
+
+def _negated(option: str) -> str:
+    head, _, leaf = option[2:].rpartition(".")
+    return f"--{head}.no-{leaf}" if head else f"--no-{leaf}"
+
+
+def _field_type(kind: type, path: str) -> Any:
+    cls: Any = kind
+    for part in path.split("."):
+        cls = typing.get_type_hints(cls)[part]
+    return cls
