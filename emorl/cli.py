@@ -157,9 +157,12 @@ def main(argv: list[str] | None = None) -> None:
     except BrokenPipeError:  # `emorl run --help | head`: the reader left; nothing to say
         sys.stderr.close()
         sys.exit(1)
-    except MemoryError:
+    except MemoryError as err:  # a size refused up front says which; numpy's says nothing
+        known = " ".join(str(err).split())
         sys.exit(
-            f"{name}: out of memory: lower --chunk-rows, --mind.learner.replay-size,"
+            f"{name}: out of memory: {known}"
+            if known.startswith(("mind.", "--"))
+            else f"{name}: out of memory: lower --chunk-rows, --mind.learner.replay-size,"
             " --mind.learner.hidden-units or the batch size"
         )
     except (ValueError, OSError, TrialFailed) as err:  # one line, nothing written is lost

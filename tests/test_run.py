@@ -7,6 +7,7 @@ import subprocess
 import sys
 import time
 
+import numpy as np
 import pytest
 
 from emorl.cli import main
@@ -14,6 +15,9 @@ from emorl.experiments import folders, kernels, records
 from emorl.experiments.config import RunConfig, replace
 from emorl.experiments.run import run
 from emorl.options import parse
+
+ROBOT_MOVES_M = 0.05
+"""Metres a robot under any behaviour covers in 10 s (a still one covers none)."""
 
 QUICK = {"quick": True, "quick_duration": 10.0, "progress": False, "chunk_rows": 100}
 
@@ -284,3 +288,53 @@ def test_ctrl_c_stops_a_run_cleanly_with_a_partial_summary(tmp_path):
     summary = records.read_json(folder / folders.SUMMARY_FILE)
     assert 0.0 < summary["simulated_seconds"] < 600.0
     assert records.load_rollout(folder).num_rows >= 100
+
+
+def test_help_lists_tables_as_one_json_option():
+    result = subprocess.run(
+        [sys.executable, "-m", "emorl.cli", "run", "--help"],
+        capture_output=True, text=True, timeout=60,
+    )  # fmt: skip
+    assert result.returncode == 0
+    assert "--mind.emotions.dependencies JSON" in result.stdout
+    assert "--mind.controller.actions JSON" in result.stdout
+    assert "dependencies.0" not in result.stdout
+
+
+def test_a_tiny_temperature_selects_greedily_and_the_robot_still_acts(tmp_path):
+    """Boltzmann selection at a temperature near zero is the greedy choice, never NaN."""
+    from emorl.mind.learner import boltzmann_probabilities
+
+    p = boltzmann_probabilities(np.array([[1.0, 3.0, 2.0]]), np.array([1e-300]))
+    np.testing.assert_array_equal(p, [[0.0, 1.0, 0.0]])
+    import pyarrow.parquet as pq
+
+    folder = quick_run(tmp_path, "cold", **{"mind.learner.temperature": 1e-300})
+    summary = json.loads((folder / folders.SUMMARY_FILE).read_text())
+    assert summary["decisions_per_hour"] > 0
+    rollout = pq.read_table(folder / folders.ROLLOUT_FILE, columns=["x", "y"])
+    path = np.hypot(np.diff(rollout.column("x")), np.diff(rollout.column("y"))).sum()
+    assert path > ROBOT_MOVES_M, f"the robot travelled only {path:.3f} m in 10 s"
+
+
+def test_a_physics_blow_up_is_one_line_naming_its_likely_cause(tmp_path):
+    """An Euler-integrated wheel servo far too stiff for its inertia diverges at once; the
+    run fails with one line that names the actuator and the fix, and no absl warning."""
+    from emorl.world.khepera import ASSETS
+
+    for name in ("arena.xml", "khepera.xml"):
+        text = (ASSETS / name).read_text()
+        text = text.replace('integrator="implicitfast"', 'integrator="Euler"')
+        text = text.replace('kv="2.5e-4"', 'kv="1e3"').replace("-0.0032 0.0032", "-1e9 1e9")
+        (tmp_path / name).write_text(text)
+    result = subprocess.run(
+        [sys.executable, "-m", "emorl.cli", "run", "--quick", "--quick-duration", "1",
+         "--no-progress", "--no-figures", "--out", str(tmp_path / "run"),
+         "--task.model", str(tmp_path / "arena.xml")],
+        capture_output=True, text=True, timeout=120,
+    )  # fmt: skip
+    assert result.returncode == 1
+    lines = result.stderr.strip().splitlines()
+    assert len(lines) == 1, result.stderr
+    assert "blew up" in lines[0] and "actuator 'left'" in lines[0]
+    assert "Euler" in lines[0] and "lower kv" in lines[0]

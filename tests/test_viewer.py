@@ -449,6 +449,16 @@ def test_browser_shows_scene_plots_and_moves_the_robot(app: ViewerApp, browser, 
         page.close()
 
 
+def test_an_export_never_replaces_a_file_unless_told(run_folder: Path, tmp_path):
+    existing = tmp_path / "notes.html"
+    existing.write_text("my notes")
+    with pytest.raises(RunFolderError, match="exists; pass --overwrite"):
+        export_html(run_folder, existing)
+    assert existing.read_text() == "my notes"
+    export_html(run_folder, existing, max_frames=2, overwrite=True)
+    assert "__VISER_EMBED_DATA__" in existing.read_text()
+
+
 def test_exported_html_plays_without_a_server(run_folder: Path, browser, tmp_path):
     out = export_html(run_folder, tmp_path / "replay.html")
     html = out.read_text()

@@ -69,6 +69,8 @@ class RunConfig:
                     f"{name} = {value!r}: more than {MAX_STEPS:.0e} control steps; give fewer"
                     " seconds"
                 )
+        if self.seed < 0:
+            raise ValueError(f"seed = {self.seed}: must be an integer >= 0")
         if self.chunk_rows < 1:
             raise ValueError(f"chunk_rows = {self.chunk_rows!r}: must be >= 1")
 

@@ -27,6 +27,7 @@ kernels by shape, so a robot's numbers would change with the batch it is in.
 from __future__ import annotations
 
 import math
+import os
 from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
@@ -126,6 +127,41 @@ class LearnerConfig:
         if not (math.isfinite(self.replay_rate) and self.replay_rate >= 0.0):
             raise ValueError(f"replay_rate must be a finite number >= 0, got {self.replay_rate!r}")
         _check_int("torch_threads", self.torch_threads, minimum=0)
+        if self.torch_threads > MAX_TORCH_THREADS:
+            raise ValueError(
+                f"torch_threads must be at most {MAX_TORCH_THREADS}, got {self.torch_threads!r}"
+            )
+
+
+FLOAT_BYTES = 8
+"""Bytes per number of the learner's float64 arrays."""
+
+WORKING_COPIES = 4
+"""Copies of the weights alive at once while they are drawn and while they learn: the
+uniform draws, the weights, their gradients and the temporaries of an update."""
+
+MAX_TORCH_THREADS = 1024
+"""Most threads the learner may ask of torch; far more than any CPU has cores (torch
+crashes on absurd counts instead of refusing them)."""
+
+
+def physical_memory() -> int:
+    """Bytes of this machine's memory (0 where the platform does not say)."""
+    try:
+        return os.sysconf("SC_PHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
+    except (AttributeError, ValueError, OSError):
+        return 0
+
+
+def _check_memory(field: str, value: int, need: float, robots: int) -> None:
+    """Refuse, in one line, a size whose arrays could never fit: allocating them would
+    otherwise page for minutes before the machine gives up."""
+    have = physical_memory()
+    if have and need > have:
+        raise MemoryError(
+            f"{field} = {value}: the learner of {robots} robot(s) would need about"
+            f" {need / 1e9:.0f} GB, more than this machine's {have / 1e9:.0f} GB; give less"
+        )
 
 
 def _check_int(name: str, value: int, minimum: int) -> None:
@@ -193,6 +229,10 @@ class QLearner:
             setattr(self, name, per_robot(configs, name))
 
         # Initial weights uniform in +-init_scale / sqrt(fan_in), each robot from its stream.
+        params = n * n_actions * (hidden * (n_inputs + 2) + 1)
+        _check_memory("mind.learner.hidden_units", hidden, params * WORKING_COPIES * FLOAT_BYTES, n)
+        replay = n * max(self.replay_size, 1) * (2 * n_inputs + 3)
+        _check_memory("mind.learner.replay_size", self.replay_size, replay * FLOAT_BYTES, n)
         shapes = {
             "w1": ((n_actions, hidden, n_inputs), n_inputs),
             "b1": ((n_actions, hidden), n_inputs),

@@ -488,18 +488,25 @@ def export_html(
     fps: float = EXPORT_FPS,
     max_frames: int = EXPORT_MAX_FRAMES,
     style: ViewerStyle | None = None,
+    overwrite: bool = False,
 ) -> Path:
     """Write a self-contained HTML replay of the run (a sweep's first trial).
 
     The 3D scene is recorded through viser's scene serializer, one pose per frame with
     the recorded time between frames, and embedded with viser's client in one file:
     it plays, pauses and scrubs in a browser with no server. GUI panels (plots) are
-    not part of a serialized scene.
+    not part of a serialized scene. An existing `out` is replaced only with `overwrite`.
     """
     style = style or ViewerStyle()
     out = Path(out)
     if not out.parent.is_dir():
         raise RunFolderError(f"{out.parent} does not exist; create it or pick another --export")
+    if out.exists() and not overwrite:
+        raise RunFolderError(
+            f"{out} exists; pass --overwrite to replace it, or pick another --export"
+        )
+    if out.is_dir():
+        raise RunFolderError(f"{out} is a folder; --export names the HTML file to write")
     target = open_target(Path(path))
     _, replay = first_replay(target)
     check_model(replay)

@@ -31,6 +31,8 @@ class ViewOptions:
     """The run is being written: wait for its first rows, then follow it live."""
     export: Path | None = None
     """Write a self-contained HTML replay to this file instead of serving."""
+    overwrite: bool = False
+    """Replace an existing --export file (without it, an existing file is refused)."""
     export_fps: float = EXPORT_FPS
     """Frames per simulated second in the export."""
     export_max_frames: int = EXPORT_MAX_FRAMES
@@ -63,7 +65,13 @@ def view(options: ViewOptions) -> None:
         from emorl.viewer.app import export_html, serve
 
         if options.export is not None:
-            out = export_html(path, options.export, options.export_fps, options.export_max_frames)
+            out = export_html(
+                path,
+                options.export,
+                options.export_fps,
+                options.export_max_frames,
+                overwrite=options.overwrite,
+            )
             print(f"{PROG}: wrote {out} ({out.stat().st_size / BYTES_PER_MB:.1f} MB)")
             return
         on_run_end = normal_priority if options.background else None

@@ -682,6 +682,52 @@ def bad_state(data: mj.MjData) -> str | None:
     return None
 
 
+EXPLICIT_DAMPING_LIMIT = 2.0
+"""Euler integrates damping explicitly: a velocity servo or joint damping d on inertia m
+is stable only while d * timestep / m stays below 2."""
+
+MASS_RATIO_LIMIT = 1e6
+"""Bodies this many times lighter than the heaviest make the solver's system ill-scaled."""
+
+
+def likely_cause(model: mj.MjModel) -> str:
+    """What in the MJCF most likely made the physics blow up, in words a user can act on."""
+    euler = model.opt.integrator == mj.mjtIntegrator.mjINT_EULER
+    dt = model.opt.timestep
+    if euler:
+        for i in range(model.nu):
+            kv = -model.actuator_biasprm[i, 2]
+            if model.actuator_trntype[i] != mj.mjtTrn.mjTRN_JOINT or kv <= 0:
+                continue
+            dof = model.jnt_dofadr[model.actuator_trnid[i, 0]]
+            inertia = model.dof_M0[dof] + model.dof_armature[dof]
+            ratio = kv * model.actuator_gear[i, 0] ** 2 * dt / inertia
+            if ratio > EXPLICIT_DAMPING_LIMIT:
+                name = mj.mj_id2name(model, mj.mjtObj.mjOBJ_ACTUATOR, i) or f"#{i}"
+                return (
+                    f"actuator {name!r}: kv x gear^2 x timestep / inertia = {ratio:.3g} with the"
+                    f" Euler integrator (stable below {EXPLICIT_DAMPING_LIMIT:g}); lower kv, use"
+                    ' integrator="implicitfast" or a smaller timestep'
+                )
+        for dof in range(model.nv):
+            ratio = model.dof_damping[dof] * dt / (model.dof_M0[dof] + model.dof_armature[dof])
+            if ratio > EXPLICIT_DAMPING_LIMIT:
+                return (
+                    f"joint damping of dof {dof}: damping x timestep / inertia = {ratio:.3g} with"
+                    f" the Euler integrator (stable below {EXPLICIT_DAMPING_LIMIT:g}); lower the"
+                    ' damping, use integrator="implicitfast" or a smaller timestep'
+                )
+    masses = model.body_mass[1:]
+    if masses.size and masses.min() * MASS_RATIO_LIMIT < masses.max():
+        light = int(np.argmin(masses)) + 1
+        name = mj.mj_id2name(model, mj.mjtObj.mjOBJ_BODY, light) or f"#{light}"
+        return (
+            f"body {name!r} weighs {masses.min():.3g} kg, over {MASS_RATIO_LIMIT:.0e} times"
+            " lighter than the heaviest; give it a realistic mass"
+        )
+    return f"check the MJCF's timestep ({dt:g} s), masses, gains and solver"
+
+
 # --------------------------------------------------------------------------- dm_control
 
 

@@ -18,6 +18,7 @@ fixed chunks stepped by a pool of threads. After a step, `rows` holds every robo
 from __future__ import annotations
 
 import copy
+import logging
 import os
 from collections.abc import Sequence
 from concurrent.futures import ThreadPoolExecutor
@@ -30,6 +31,7 @@ from emorl.world.khepera import (
     Arena,
     bad_state,
     lamps_active,
+    likely_cause,
     place,
     set_lamps_active,
 )
@@ -42,6 +44,22 @@ _RK4 = int(mj.mjtIntegrator.mjINT_RK4)
 def cores() -> int:
     """The cores this process may run on."""
     return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
+
+
+BAD_STATE_MESSAGE = "Nan, Inf or huge value in Q"
+"""How MuJoCo's bad-state warnings (QPOS, QVEL, QACC) begin."""
+
+
+class _ReportedByRobots(logging.Filter):
+    """dm_control logs every MuJoCo warning through absl; a bad state is reported by
+    `Robots` itself, as the failed trial's one line naming its likely cause, so absl's line
+    would only repeat it without the cause."""
+
+    def filter(self, record: logging.LogRecord) -> bool:
+        return not record.getMessage().startswith(BAD_STATE_MESSAGE)
+
+
+logging.getLogger("absl").addFilter(_ReportedByRobots())
 
 
 class Robots:
@@ -143,6 +161,6 @@ class Robots:
                 self.stop(
                     b,
                     f"the physics blew up at t = {data.time:.3f} s ({bad_state(data)}):"
-                    " check the MJCF's timestep, masses and solver",
+                    f" {likely_cause(self.models[b])}",
                 )
             self.rows[b] = self._sensordata[b]
