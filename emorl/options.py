@@ -46,8 +46,10 @@ PYTHON_MESSAGES = {
 }
 """Python's conversion errors, as tyro passes them on, in the words of the rest of emorl."""
 
-BOX = "│╭╮╰╯"
-RULE = "─"
+BOX = "│╭╮╰╯|+"
+RULE = "─-"
+"""The characters of tyro's (rich's) panels, drawn in Unicode or, where the output cannot
+take it, in ASCII."""
 
 
 def _nested_tuple(kind: Any) -> bool:
@@ -127,16 +129,18 @@ def one_line(panel: str, kind: Any = None) -> str:
     sections: list[list[str]] = [[]]
     for raw in panel.splitlines():
         raw = raw.strip()
-        if raw.startswith("╭"):
-            title = raw.strip("╭╮" + RULE + " ")
+        if raw.startswith(("╭", "+")) and not title and not any(sections):
+            title = raw.strip("╭╮+" + RULE + " ")  # a boxed panel's title sits in its top
             continue
         line = raw.strip(BOX).strip()
-        if not line or raw.startswith("╰"):
+        if not line or raw.startswith(("╰", "+")):
             continue
         if set(line) <= set(RULE):
             sections.append([])
             continue
         sections[-1].append(line)
+    if not title and len(sections) > 1 and len(sections[0]) == 1:
+        title = sections.pop(0)[0]  # an unboxed panel (no terminal): title, rule, body
     body = sections[0]
     if title == "Missing subcommand":
         return f"give a command: {', '.join(subcommands(kind))}"

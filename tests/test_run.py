@@ -166,7 +166,8 @@ def test_a_run_too_big_for_memory_fails_in_one_line_and_says_so_in_its_folder(tm
         main(["run", "--out", str(out), "--no-figures", "--no-progress",
               "--mind.learner.replay-size", "10000000000"])  # fmt: skip
     text = str(stop.value.code)
-    assert len(text.splitlines()) == 1 and "out of memory: lower" in text, text
+    assert len(text.splitlines()) == 1, text
+    assert "out of memory: mind.learner.replay_size = 10000000000" in text, text
     assert records.read_status(out)["state"] == folders.STATE_FAILED
 
 
@@ -227,10 +228,10 @@ def test_a_run_is_marked_finished_only_after_its_summary_and_figures(tmp_path, m
     """A run that dies while drawing its figures must not say finished: resume reruns it."""
     import emorl.experiments.figures as figures
 
-    def crash(folder):
+    def crash(folder, rows):
         raise RuntimeError("killed while drawing")
 
-    monkeypatch.setattr(figures, "draw", crash)
+    monkeypatch.setattr(figures, "render", crash)
     out = tmp_path / "run"
     changes = {"quick": True, "quick_duration": 2.0, "progress": False, "out": str(out)}
     with pytest.raises(RuntimeError, match="killed while drawing"):

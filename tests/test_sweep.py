@@ -95,7 +95,7 @@ def test_a_failing_trial_is_recorded_and_the_sweep_goes_on(tmp_path):
         ([], "empty grid"),
         (["--grid", "mind.controller.reward=emotion,cake"], "choose one of emotion, sensation"),
         (["--grid", "seed"], "write it as FIELD=VALUE"),
-        (["--grid", "seed=1", "--seeds", "0"], "need at least 1 seed"),
+        (["--grid", "duration=1", "--seeds", "0"], "--seeds 0: give 1 to 1000000 seeds"),
         (["--preset", "nope"], "unknown preset 'nope'"),
         (["--grid", "duration=abc"], "is not a number"),
         (["--grid", "seed=5,6"], "seed cannot be set in a sweep"),
@@ -230,3 +230,43 @@ def test_a_crafted_sweep_json_cannot_reach_outside_the_sweep(tmp_path):
     with pytest.raises(SystemExit) as stop:
         main(["report", str(root)])
     assert "outside the sweep folder" in str(stop.value.code)
+
+
+def test_ctrl_c_stops_a_process_sweep_in_one_line_and_keeps_what_finished(tmp_path):
+    """Ctrl-C reaches the sweep and its worker processes (one process group, as from a
+    terminal): finished trials keep their bytes, running ones say interrupted, and the
+    command prints one line."""
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    root = tmp_path / "sweep"
+    command = [sys.executable, "-m", "emorl.cli", "sweep", "--out", str(root), "--grid",
+               "duration=2,600", "--set", "record=false", "figures=false", "--seeds", "2",
+               "--workers", "2", "--batch-size", "1", "--no-progress", "--no-report"]  # fmt: skip
+    child = subprocess.Popen(
+        command, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
+        start_new_session=True,
+        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
+    )  # fmt: skip
+    short = [root / "trials" / "duration=2" / f"seed-{s}" / "summary.json" for s in (0, 1)]
+    long = [root / "trials" / "duration=600" / f"seed-{s}" for s in (0, 1)]
+    deadline = time.time() + 120
+    while time.time() < deadline and not (
+        all(p.exists() for p in short) and all((f / "status.json").exists() for f in long)
+    ):
+        time.sleep(0.2)
+    time.sleep(2)  # let the long trials run a little, then press Ctrl-C
+    kept = {p: p.read_bytes() for p in short}
+    os.killpg(child.pid, signal.SIGINT)
+    _, stderr = child.communicate(timeout=120)
+    assert child.returncode == 1
+    assert stderr.strip().splitlines() == [
+        "emorl sweep: interrupted; what finished is kept, and a rerun resumes"
+    ], stderr
+    assert {p: p.read_bytes() for p in short} == kept
+    for folder in long:
+        status = records.read_status(folder)
+        assert status["state"] == "failed" and "interrupted at t = " in status["error"]

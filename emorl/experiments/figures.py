@@ -11,7 +11,7 @@ import matplotlib
 matplotlib.use("Agg")  # headless: figures go to files, never to a screen
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
-import pyarrow.parquet as pq  # noqa: E402
+import pyarrow as pa  # noqa: E402
 
 from emorl.experiments import folders, records  # noqa: E402
 from emorl.mind.emotions import EMOTIONS, MOODS  # noqa: E402
@@ -39,17 +39,34 @@ def save(fig, path: Path) -> Path:
 def draw(folder: Path) -> list[Path]:
     """Write the figures of a finished run into its figures/ folder; return their paths.
 
-    The learning curve comes from summary.json; the traces from the rollout, so a run
-    recorded without one (`--no-record`) gets the learning curve only.
+    A run that is not finished, or whose files are corrupt, is a RunFolderError before
+    anything is written.
+    """
+    folder = Path(folder)
+    status = records.read_status(folder)
+    if status["state"] != folders.STATE_FINISHED:
+        raise records.RunFolderError(
+            f"{folder} is {records.describe_state(status)}, not finished: figures are drawn"
+            " from finished runs; finish it with emorl run first"
+        )
+    return render(folder, status["rows"])
+
+
+def render(folder: Path, rows: int) -> list[Path]:
+    """Draw a run's figures (the run itself calls this as it ends, before it is marked
+    finished). The learning curve comes from summary.json; the traces from the rollout,
+    so a run recorded without one (`--no-record`) gets the learning curve only.
     """
     folder = Path(folder)
     summary = records.read_json(folder / folders.SUMMARY_FILE)
     config = records.read_json(folder / folders.CONFIG_FILE)
+    recorded = config.get("record", True) and rows > 0
+    table = records.read_columns(folder, TRACES) if recorded else None  # checked first
     out = folder / folders.FIGURES_DIR
     out.mkdir(parents=True, exist_ok=True)
     paths = []
-    if (folder / folders.ROLLOUT_FILE).is_file():
-        paths += _traces(folder, config, out)
+    if table is not None:
+        paths += _traces(table, config, out)
 
     fig, axes = plt.subplots(1, 3, figsize=(11, 3))
     curve = summary.get("learning_curve") or []
@@ -65,11 +82,12 @@ def draw(folder: Path) -> list[Path]:
     return paths
 
 
-def _traces(folder: Path, config: dict, out: Path) -> list[Path]:
-    names = pq.read_schema(folder / folders.ROLLOUT_FILE).names
-    wanted = ["time", "energy", "dominant", "behaviour"]
-    wanted += [n for n in names if n.startswith(("emotion_", "q_"))]
-    table = pq.read_table(folder / folders.ROLLOUT_FILE, columns=wanted)  # what is drawn
+TRACES = ("time", "energy", "dominant", "behaviour", "emotion_", "q_")
+"""The rollout columns the traces draw (names, or prefixes ending in '_'); only these are
+read, so a long rollout's figures need little memory."""
+
+
+def _traces(table: pa.Table, config: dict, out: Path) -> list[Path]:
     every = max(1, round(SAMPLE_PERIOD / float(config["task"]["control_timestep"])))
     keep = np.arange(0, table.num_rows, every)
     column = lambda name: table.column(name).to_numpy()[keep]  # noqa: E731

@@ -701,6 +701,26 @@ def load_rollout(folder: Path) -> pa.Table:
     return table
 
 
+def read_columns(folder: Path, wanted: Sequence[str]) -> pa.Table:
+    """Some columns of a finished run's rollout.parquet (names, or prefixes ending in '_'),
+    a missing or corrupt file being a RunFolderError."""
+    path = Path(folder) / ROLLOUT_FILE
+    if not path.is_file():
+        raise RunFolderError(f"{path} is missing although the run recorded one; re-run it")
+    try:
+        names = pq.read_schema(path).names
+        columns = [
+            n
+            for n in names
+            if n in wanted or n.startswith(tuple(w for w in wanted if w.endswith("_")))
+        ]
+        return pq.read_table(path, columns=columns)
+    except (pa.ArrowException, OSError) as error:
+        raise RunFolderError(
+            f"{path} is truncated or corrupt ({_one_line(error)}); re-run to regenerate it"
+        ) from error
+
+
 def column_block(table: pa.Table, key: str) -> np.ndarray:
     """Stack the columns key_0, key_1 ... of an array-valued key back into (n, width)."""
     pattern = re.compile(rf"^{re.escape(key)}_(\d+)$")

@@ -385,8 +385,8 @@ class Batch:
                 records.write_status(folder, folders.STATE_FAILED, rows, self.errors[b])
                 continue
             if config.figures:
-                from emorl.experiments.figures import draw  # matplotlib only when drawing
+                from emorl.experiments.figures import render  # matplotlib only when drawing
 
-                draw(folder)
+                render(folder, rows)
             records.write_status(folder, folders.STATE_FINISHED, rows=rows)
         return self.errors

@@ -84,6 +84,10 @@ class SweepConfig:
     """Show a progress bar over robot-steps."""
 
     def __post_init__(self):
+        if not 1 <= self.seeds <= MAX_TRIALS:
+            raise ValueError(f"seeds = {self.seeds}: give 1 to {MAX_TRIALS} seeds per condition")
+        if self.workers < 0:
+            raise ValueError(f"workers = {self.workers}: give a count >= 1, or 0 for one per core")
         if self.batch_size < 1:
             raise ValueError(f"batch_size = {self.batch_size}: need at least 1 trial per batch")
         if self.threads < 1:
@@ -110,6 +114,10 @@ class Trial:
     def config(self) -> RunConfig:
         return replace(RunConfig(), self.changes)
 
+
+MAX_TRIALS = 1_000_000
+"""Most trials one sweep may plan: each is a folder, and a million folders is already more
+than a file system lists comfortably (a sweep of more would take its planning for a hang)."""
 
 LOOPBACK = "127.0.0.1"
 """Where a local Ray is asked to listen (it still opens some ports on every interface)."""
@@ -193,8 +201,6 @@ def conditions(spec: SweepConfig) -> dict[str, dict[str, Any]]:
 
 def plan(spec: SweepConfig) -> list[Trial]:
     """Every trial of a sweep, checked before any of them starts."""
-    if spec.seeds < 1:
-        raise ValueError(f"seeds = {spec.seeds}: need at least 1 seed per condition")
     fixed = {}
     settings = [_parse_item(item, "setting") for item in spec.set]
     _once([path for path, _ in settings], "--set")
@@ -203,6 +209,11 @@ def plan(spec: SweepConfig) -> list[Trial]:
     trials = []
     root = Path(spec.out)
     grid = conditions(spec)
+    if len(grid) * spec.seeds > MAX_TRIALS:
+        raise ValueError(
+            f"{len(grid)} conditions x {spec.seeds} seeds is more than {MAX_TRIALS} trials;"
+            " give fewer seeds or conditions"
+        )
     for name, changes in grid.items():
         both = sorted(set(changes) & set(fixed))
         if both:

@@ -111,6 +111,19 @@ class ControllerConfig:
             value = getattr(self, name)
             if not (np.isfinite(value) and value > 0.0):
                 raise ValueError(f"controller.{name} = {value!r}: must be a finite number > 0")
+        for name in ("reward_eating", "reward_pain", "reward_restlessness", "reward_hunger"):
+            value = getattr(self, name)
+            if not (np.isfinite(value) and value >= 0.0):
+                raise ValueError(
+                    f"controller.{name} = {value!r}: must be a finite weight >= 0 (the sign"
+                    " is the reward's own)"
+                )
+        for name in ("hunger_free", "arbiter_hunger", "arbiter_near"):
+            value = getattr(self, name)
+            if not (np.isfinite(value) and 0.0 <= value <= 1.0):
+                raise ValueError(
+                    f"controller.{name} = {value!r}: must be in [0, 1], as sensations are"
+                )
         if not self.actions:
             raise ValueError("controller.actions is empty: give at least one (left, right) pair")
 
