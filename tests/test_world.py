@@ -415,8 +415,11 @@ def test_bad_ir_aperture_is_a_model_error(tmp_path, edit, problem):
         ("khepera.xml", ('<numeric name="light_shadow_rays" data="7"/>',
                          '<numeric name="light_shadow_rays" data="0"/>'), "light_shadow_rays"),
         ("arena.xml", ('timestep="0.002"', 'timestep="-0.002"'), "must be > 0 s"),
+        ("khepera.xml", ('data="1023 1023 770 280 40 0"', 'data="1023 1023 770"'),
+         "'ir_table_distance' has 6 numbers and 'ir_table_counts' 3"),
     ],
-    ids=["nan mass", "negative noise", "unsorted table", "no shadow rays", "negative timestep"],
+    ids=["nan mass", "negative noise", "unsorted table", "no shadow rays", "negative timestep",
+         "table lengths differ"],
 )  # fmt: skip
 def test_broken_numbers_are_refused_at_load(tmp_path, file, edit, problem):
     for asset in ARENA_XML.parent.glob("*.xml"):

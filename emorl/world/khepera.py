@@ -568,6 +568,11 @@ NON_NEGATIVE_NUMERICS = ("ir_noise", "ir_noise_floor", "light_noise", "ir_ray_we
 """`<custom>` numerics that are noise levels or weights: finite and >= 0."""
 INCREASING_NUMERICS = ("ir_table_distance", "light_table_irradiance")
 """Table abscissas: strictly increasing, or interpolation reads garbage."""
+TABLES = (
+    ("ir_table_distance", "ir_table_counts"),
+    ("light_table_irradiance", "light_table_counts"),
+)
+"""`<custom>` tables as (abscissas, values): as many values as abscissas, at least two."""
 
 
 def _check_numbers(model: mj.MjModel, source: str) -> None:
@@ -593,6 +598,13 @@ def _check_numbers(model: mj.MjModel, source: str) -> None:
         if name in INCREASING_NUMERICS and np.any(np.diff(data) <= 0.0):
             raise ModelError(
                 f"{source}: <numeric> '{name}' = {data.tolist()}: must be strictly increasing"
+            )
+    for xs, ys in TABLES:
+        n, m = model.numeric(xs).data.size, model.numeric(ys).data.size
+        if n != m or n < 2:
+            raise ModelError(
+                f"{source}: <numeric> '{xs}' has {n} numbers and '{ys}' {m}: a table needs as"
+                " many values as abscissas, at least 2"
             )
     shadow = model.numeric("light_shadow_rays").data[0], model.numeric("light_shadow_grid").data[0]
     if shadow[0] < 1 or shadow[0] != int(shadow[0]) or shadow[1] <= 0.0:
