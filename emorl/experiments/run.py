@@ -124,6 +124,20 @@ def body_ranges(rules: Foraging) -> list[BodyRanges]:
     ]
 
 
+def assemble(
+    arena: Arena, configs: Sequence[RunConfig], substeps: int, threads: int = 1
+) -> tuple[Robots, Foraging, dict[str, Any], Mind]:
+    """The world, the rules (reset: the first observations) and the minds of B trials,
+    each from its own seed's streams, as every run builds them."""
+    seeds = [c.seed for c in configs]
+    bodies = [draw_body(c.task.randomise, c.seed) for c in configs]
+    robots = Robots(arena, len(configs), substeps, threads, bodies)
+    rules = Foraging(arena, [c.task for c in configs], world_random(seeds), bodies=bodies)
+    obs = rules.reset(robots)
+    mind = Mind([c.mind for c in configs], body_ranges(rules), rules.sensor_angles, rules.dt, seeds)
+    return robots, rules, obs, mind
+
+
 def rollout_row(
     step: int, rules: Foraging, rows: np.ndarray, obs: dict, command: np.ndarray, m: MindStep
 ) -> dict[str, Any]:
@@ -249,17 +263,8 @@ class Batch:
         threads: int,
     ):
         self.configs, self.folders = configs, trial_folders
-        seeds = [c.seed for c in configs]
         first = configs[0]
-        bodies = [draw_body(c.task.randomise, c.seed) for c in configs]
-        self.robots = Robots(arena, len(configs), substeps, threads, bodies)
-        tasks = [c.task for c in configs]
-        self.rules = Foraging(arena, tasks, world_random(seeds), bodies=bodies)
-        self.obs = self.rules.reset(self.robots)
-        self.mind = Mind(
-            [c.mind for c in configs], body_ranges(self.rules), self.rules.sensor_angles,
-            self.rules.dt, seeds,
-        )  # fmt: skip
+        self.robots, self.rules, self.obs, self.mind = assemble(arena, configs, substeps, threads)
         self.learned = self.mind.selection == LEARNED
         self.tally = Tally(self.mind.choices, self.rules.dt, first.curve_window)
         self.writer = None

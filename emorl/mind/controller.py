@@ -26,7 +26,7 @@ from emorl.mind.behaviours import (
     BehaviourName,
     Behaviours,
 )
-from emorl.mind.emotions import NEUTRAL, EmotionConfig, EmotionModel
+from emorl.mind.emotions import NEUTRAL, EmotionConfig, EmotionModel, EmotionState
 from emorl.mind.learner import LearnerConfig, QLearner, learner_random
 from emorl.mind.sensations import SENSATIONS, BodyRanges, SensationConfig, Sensations
 
@@ -165,6 +165,20 @@ class MindStep:
     """(B,) TD error of the latest learning update (NaN when none this step)."""
 
 
+@dataclasses.dataclass
+class Felt:
+    """What the minds of B robots feel on one control step, before any decision."""
+
+    sensations: np.ndarray
+    """(B, 8) the sensations."""
+    state: EmotionState
+    """Hormones, feelings, emotion intensities and the dominant emotion."""
+    reward: np.ndarray
+    """(B,) the reward signal each robot's controller uses (emotion or sensation)."""
+    perceived: np.ndarray
+    """(B, 8) what each robot's learner sees: feelings, or raw sensations."""
+
+
 def choice_names(control: Control, actions: Sequence) -> tuple[str, ...]:
     """What a robot chooses among: the behaviours, or its primitive actions (a controller's
     `control` and `actions`)."""
@@ -289,8 +303,8 @@ class Mind:
         searching = np.where(hungry, SEEK, np.where(close, AVOID, WALL))
         return np.where(s[:, SMELL] > 0.0, released, searching)
 
-    def act(self, obs: Mapping[str, np.ndarray]) -> tuple[np.ndarray, MindStep]:
-        """One control step of every robot: feel, maybe decide (and learn), then act."""
+    def feel(self, obs: Mapping[str, np.ndarray]) -> Felt:
+        """One control step of every robot's feelings: sensations, emotions, the reward."""
         xp = NUMPY
         sensations = self.sensations.update(obs)
         state = self.emotions.step(sensations)
@@ -300,6 +314,43 @@ class Mind:
         perceived = state.feelings
         if not self.feelings.all():
             perceived = xp.where(self.feelings[:, None], perceived, sensations)
+        return Felt(sensations, state, reward, perceived)
+
+    def begin(self, decision: np.ndarray, choice: np.ndarray, felt: Felt) -> None:
+        """The robots that decided start their choice now (its start state and fresh sums);
+        then every robot counts this step and its reward toward the choice in force."""
+        xp = NUMPY
+        if decision.any():
+            self.sensations.reset_restlessness(decision & (choice != self.choice))
+            self.choice = choice
+            self.start_state = xp.where(decision[:, None], felt.perceived, self.start_state)
+            self.start_dominant = xp.where(decision, felt.state.dominant, self.start_dominant)
+            self.start_intensity = xp.where(
+                decision, felt.state.dominant_intensity, self.start_intensity
+            )
+            self.steps_in_choice = xp.where(decision, 0, self.steps_in_choice)
+            self.reward_sum = xp.where(decision, 0.0, self.reward_sum)
+        self.steps_in_choice = self.steps_in_choice + 1
+        self.reward_sum = self.reward_sum + felt.reward
+
+    def command(self, choice: np.ndarray, obs: Mapping[str, np.ndarray]) -> np.ndarray:
+        """(B, 2) wheel commands of each robot's choice: its behaviour, or its primitive
+        action at the action level."""
+        xp = NUMPY
+        behaviour = choice
+        if self.action_level.any():
+            behaviour = xp.where(self.action_level, -1, choice)
+        command = self.behaviours.act(behaviour, obs)
+        if self.action_level.any():
+            chosen = np.take_along_axis(self.actions, np.maximum(choice, 0)[:, None, None], 1)
+            command = xp.where(self.action_level[:, None], chosen[:, 0], command)
+        return command
+
+    def act(self, obs: Mapping[str, np.ndarray]) -> tuple[np.ndarray, MindStep]:
+        """One control step of every robot: feel, maybe decide (and learn), then act."""
+        xp = NUMPY
+        felt = self.feel(obs)
+        sensations, state, perceived = felt.sensations, felt.state, felt.perceived
         dominant, intensity = state.dominant, state.dominant_intensity
 
         selection = self.selection
@@ -334,31 +385,15 @@ class Mind:
             choice = xp.where(arbiters, self.arbiter(sensations, obs), choice)
             decision = decision | (arbiters & (choice != self.choice))
 
-        if decision.any():  # a new behaviour starts: its start state, and fresh sums
-            self.sensations.reset_restlessness(decision & (choice != self.choice))
-            self.choice = choice
-            self.start_state = xp.where(decision[:, None], perceived, self.start_state)
-            self.start_dominant = xp.where(decision, dominant, self.start_dominant)
-            self.start_intensity = xp.where(decision, intensity, self.start_intensity)
-            self.steps_in_choice = xp.where(decision, 0, self.steps_in_choice)
-            self.reward_sum = xp.where(decision, 0.0, self.reward_sum)
-        self.steps_in_choice = self.steps_in_choice + 1
-        self.reward_sum = self.reward_sum + reward
-
-        behaviour = choice
-        if self.action_level.any():
-            behaviour = xp.where(self.action_level, -1, choice)
-        command = self.behaviours.act(behaviour, obs)
-        if self.action_level.any():
-            chosen = np.take_along_axis(self.actions, np.maximum(choice, 0)[:, None, None], 1)
-            command = xp.where(self.action_level[:, None], chosen[:, 0], command)
+        self.begin(decision, choice, felt)
+        command = self.command(choice, obs)
         step = MindStep(
             sensations=sensations,
             feelings=state.feelings,
             hormones=state.hormones,
             intensities=state.intensities,
             dominant=dominant,
-            reward=reward,
+            reward=felt.reward,
             choice=choice,
             decision=decision,
             q=self.q.copy(),
