@@ -2,10 +2,12 @@
 the single one, and the behaviour level against the built-in mind's own run."""
 
 import dataclasses
+import unittest
 
 import dm_env
 import numpy as np
 import pytest
+from dm_env import test_utils
 
 from emorl.envs import ActionEnvironment, BehaviourEnvironment, EnvConfig, Foragers, make
 from emorl.experiments.config import RunConfig, replace
@@ -142,3 +144,26 @@ def test_bad_env_configs_are_one_line():
     with pytest.raises(ValueError, match="choose a behaviour 0 .. 2"):
         env.step(7)
     assert isinstance(ActionEnvironment(EnvConfig()), dm_env.Environment)
+
+
+class _DmEnvConformance(test_utils.EnvironmentTestMixin):
+    """dm_env's own conformance tests, over an action sequence that crosses a death."""
+
+    level = "actions"
+    action = np.array([3.0, 3.0])
+
+    def make_object_under_test(self):
+        return make(EnvConfig(level=self.level, run=STARVING, time_limit=0.0))
+
+    def make_action_sequence(self):
+        for _ in range(200 if self.level == "actions" else 8):
+            yield self.action
+
+
+class TestActionLevelConformsToDmEnv(_DmEnvConformance, unittest.TestCase):
+    pass
+
+
+class TestBehaviourLevelConformsToDmEnv(_DmEnvConformance, unittest.TestCase):
+    level = "behaviours"
+    action = 2
