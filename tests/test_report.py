@@ -3,6 +3,7 @@
 import json
 
 import numpy as np
+import pytest
 from scipy import stats as sps
 
 from emorl.experiments import folders, records
@@ -103,3 +104,26 @@ def test_corrupt_trials_are_reported_as_broken_and_the_report_goes_on(tmp_path):
     with pytest.raises(SystemExit) as stop:
         main(["report", str(root)])
     assert "no list of trials" in str(stop.value.code)
+
+
+def test_every_reported_metric_is_windowed_as_the_header_says(tmp_path):
+    """Each metric the report compares has a value per learning-curve window, so 'the last
+    50 %' means the last half for all of them (decisions and emotion changes were once
+    whole-run values); the windows tile the run, so their mean is the whole-run rate."""
+    from emorl.experiments.config import RunConfig, replace
+    from emorl.experiments.report import settled
+    from emorl.experiments.results import METRICS
+    from emorl.experiments.run import run
+
+    changes = {"quick": True, "quick_duration": 20.0, "curve_window": 5.0, "progress": False,
+               "figures": False, "record": False, "out": str(tmp_path / "run")}  # fmt: skip
+    summary = json.loads((run(replace(RunConfig(), changes)) / "summary.json").read_text())
+    curve = summary["learning_curve"]
+    assert len(curve) == 4
+    for metric in METRICS:
+        assert all(metric in point for point in curve), metric
+        whole = np.mean([point[metric] for point in curve])
+        assert whole == pytest.approx(summary[metric], rel=1e-9, abs=1e-12), metric
+        late = np.mean([point[metric] for point in curve[2:]])
+        assert settled(summary, metric, 0.5) == pytest.approx(late)
+    assert 0.0 <= summary["hungry_fraction"] <= 1.0

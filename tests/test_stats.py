@@ -185,6 +185,19 @@ def test_noninferiority_verdicts_in_both_directions():
     assert verdict(-much_worse, -ref, "not greater", margin=1.0).outcome == "not reproduced"
 
 
+def test_a_few_constant_trials_never_give_p_zero():
+    """Arbiter [0, 0] against random [8, 8] deaths/h: Welch's t is infinite, but two trials
+    against two can give no p below 1/6 one-sided, so the claim is not yet reproduced."""
+    arbiter, random = [0.0, 0.0], [8.0, 8.0]
+    less = compare(arbiter, random, alternative="less")
+    assert less.p_value == pytest.approx(1 / 6)
+    assert compare(arbiter, random).p_value == pytest.approx(2 / 6)
+    assert verdict(arbiter, random, "less").outcome == "inconclusive"
+    assert equivalence([0.0, 0.0], [0.1, 0.1], margin=1.0).p_value == pytest.approx(1 / 6)
+    many = compare([0.0] * 10, [8.0] * 10, alternative="less").p_value
+    assert 0.0 < many < 1e-4, "with more trials the same difference becomes convincing"
+
+
 def test_constant_samples_are_judged_exactly():
     zeros = [0.0] * 10
     assert math.isnan(compare(zeros, zeros).p_value)

@@ -10,6 +10,7 @@ from pathlib import Path
 from typing import Any
 
 from emorl.experiments import folders, records
+from emorl.experiments.summary import HUNGRY_ENERGY
 
 
 def trial_folder(root: Path, entry: Any) -> Path:
@@ -33,6 +34,7 @@ METRICS = {
     "decisions_per_hour": "decisions / h",
     "eaten_per_hour": "energy eaten / h",
     "emotion_changes_per_hour": "emotion changes / h",
+    "hungry_fraction": f"time hungry (energy < {HUNGRY_ENERGY:g})",
 }
 """The numbers of summary.json the report compares, with their labels."""
 SUMMARY_TABLES = {"learning_curve": list, "time_per_emotion": dict}

@@ -27,6 +27,9 @@ ALPHA = 0.05
 CONFIDENCE = 0.95
 """Coverage of reported intervals (SPEC section 6: "mean with a 95 % interval")."""
 
+PERMUTATIONS = 100_000
+"""Resamples of a permutation test where the exact test would enumerate more arrangements."""
+
 Sample = Sequence[float] | np.ndarray
 """Per-trial values of one metric in one condition, one value per seed."""
 
@@ -198,6 +201,22 @@ def difference_ci(
 # --- tests --------------------------------------------------------------------------------
 
 
+def _mean_difference(x: np.ndarray, y: np.ndarray, axis: int = -1) -> np.ndarray:
+    return np.mean(x, axis=axis) - np.mean(y, axis=axis)
+
+
+def _permutation_p(a: np.ndarray, b: np.ndarray, shift: float, alternative: str) -> float:
+    """p of a permutation test of mean(a) - mean(b) against `shift` (scipy's, exact where
+    it can enumerate the arrangements). Used where both samples are constant: Welch's t is
+    then infinite and its p is 0 whatever the number of trials, while exchanging labels
+    gives the p those trials can support (1/6 for two against two, one-sided)."""
+    result = sps.permutation_test(
+        (a - shift, b), _mean_difference, permutation_type="independent", vectorized=True,
+        alternative=alternative, n_resamples=PERMUTATIONS, rng=np.random.default_rng(0),
+    )  # fmt: skip
+    return float(result.pvalue)
+
+
 def _cohen_d(a: np.ndarray, b: np.ndarray) -> float:
     """Standardised mean difference with the pooled SD; +-inf or NaN when both are constant."""
     diff = float(a.mean() - b.mean())
@@ -229,6 +248,9 @@ def compare(
     if test == "welch":
         res = sps.ttest_ind(xa, xb, equal_var=False, alternative=alternative)
         effect, effect_name = _cohen_d(xa, xb), "cohen_d"
+        p = float(res.pvalue)
+        if xa.var() == 0.0 and xb.var() == 0.0 and diff != 0.0:  # never p = 0 from n trials
+            p = _permutation_p(xa, xb, 0.0, alternative)
     else:
         res = sps.mannwhitneyu(xa, xb, alternative=alternative)
         # U counts pairs with a > b (ties as halves), so this is P(a > b) - P(a < b).
@@ -238,7 +260,7 @@ def compare(
         test=test,
         alternative=alternative,
         statistic=float(res.statistic),
-        p_value=float(res.pvalue),
+        p_value=p if test == "welch" else float(res.pvalue),
         mean_diff=diff,
         effect_size=effect,
         effect_name=effect_name,
@@ -252,15 +274,15 @@ def _shifted_welch(
 ) -> tuple[float, float]:
     """One-sided Welch test of H0: mean(a) - mean(b) = null_diff; returns (t, p).
 
-    Constant samples have an exactly known difference, so p is 0 or 1 (NaN on the boundary).
+    Where both samples are constant t is infinite, and p comes from a permutation test
+    instead, so that a few identical trials never give p = 0 (NaN on the boundary).
     """
     se, df = _welch_se_df(a, b)
     excess = float(a.mean() - b.mean()) - null_diff
     if se == 0.0:
         if excess == 0.0:
             return math.nan, math.nan
-        t = math.copysign(math.inf, excess)
-        return t, 0.0 if (excess > 0.0) == (alternative == "greater") else 1.0
+        return math.copysign(math.inf, excess), _permutation_p(a, b, null_diff, alternative)
     t = excess / se
     p = sps.t.sf(t, df) if alternative == "greater" else sps.t.cdf(t, df)
     return t, float(p)

@@ -19,6 +19,10 @@ from emorl.world.task import Counters
 
 HOUR = 3600.0
 
+HUNGRY_ENERGY = 0.2
+"""Energy below which a robot counts as hungry: the time spent so is a survival metric that,
+unlike mean energy, a death's refill does not flatter."""
+
 
 class Tally:
     """Running sums over B runs (one row each), and each run's learning curve."""
@@ -36,8 +40,11 @@ class Tally:
         self.mood_changes = np.zeros(n, dtype=np.int64)
         self._last_choice = np.full(n, -1)
         self._last_mood = np.full(n, -1)
+        self.hungry_steps = np.zeros(n, dtype=np.int64)
+        self._window_hungry = np.zeros(n, dtype=np.int64)
         self._window_energy, self._window_reward = np.zeros(n), np.zeros(n)
         self._window_start: Counters | None = None
+        self._window_counts = self._counts()
         self.curves: list[list[dict[str, float]]] = [[] for _ in range(n)]
         self._robots = np.arange(n)
 
@@ -47,6 +54,7 @@ class Tally:
         energy = obs["energy"]
         self.energy_sum += energy
         self.reward_sum += m.reward
+        self.hungry_steps += energy < HUNGRY_ENERGY
         self.mood_steps[self._robots, m.dominant] += 1  # NEUTRAL (-1): the last column
         self.choice_steps[self._robots, m.choice] += 1
         self.decisions += m.decision
@@ -61,6 +69,14 @@ class Tally:
         if self.steps % self.window_steps == 0:
             self._close_window(counters)
 
+    def _counts(self) -> dict[str, np.ndarray]:
+        """The running counts a window reports as rates, as they stand now."""
+        return {
+            "decisions_per_hour": self.decisions.copy(),
+            "emotion_changes_per_hour": self.mood_changes.copy(),
+            "switches_per_hour": self.switches.copy(),
+        }
+
     def _close_window(self, counters: Counters) -> None:
         n, start = self.window_steps, self._window_start
         hours = n * self.dt / HOUR
@@ -69,6 +85,10 @@ class Tally:
             "collisions_per_hour": (counters.collisions - start.collisions) / hours,
             "eaten_per_hour": (counters.eaten - start.eaten) / hours,
         }
+        now = self._counts()
+        rates.update({k: (now[k] - self._window_counts[k]) / hours for k in now})
+        rates["hungry_fraction"] = (self.hungry_steps - self._window_hungry) / n
+        self._window_counts, self._window_hungry = now, self.hungry_steps.copy()
         for run, curve in enumerate(self.curves):
             point = {
                 "time": self.steps * self.dt,
@@ -104,6 +124,7 @@ def summarize(tally: Tally, counters: Counters, run: int) -> dict[str, Any]:
         "emotion_changes_per_hour": int(tally.mood_changes[run]) / hours,
         "mean_emotion_episode": seconds / (int(tally.mood_changes[run]) + 1),
         "mean_energy": float(tally.energy_sum[run] / steps),
+        "hungry_fraction": float(tally.hungry_steps[run] / steps),
         "mean_reward": float(tally.reward_sum[run] / steps),
         "time_per_emotion": {
             mood: float(n) / steps for mood, n in zip(MOODS, tally.mood_steps[run], strict=True)
