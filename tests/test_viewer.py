@@ -484,3 +484,31 @@ def test_exported_html_plays_without_a_server(run_folder: Path, browser, tmp_pat
     remote = [u for u in requests if not u.startswith(("file:", "data:", "blob:"))]
     assert not remote, f"the export asked a server for {remote}"
     assert not any("Connecting to" in m for m in console)
+
+
+@pytest.mark.parametrize(
+    "args, message",
+    [
+        (["--port", "99999"], "--port 99999: give a port 1 .. 65535"),
+        (["--port", "-5"], "--port -5: give a port 1 .. 65535"),
+        (["--host", "10.255.255.1", "--port", "8090"], "cannot listen there"),
+        (["--host", "no such host"], "does not resolve"),
+        (["--port", "{taken}"], "is in use on 127.0.0.1; pick another"),
+    ],
+    ids=["port too high", "negative port", "foreign host", "unresolvable host", "port in use"],
+)
+def test_a_bad_host_or_port_is_one_line_and_never_hangs(run_folder: Path, args, message):
+    import socket
+
+    with socket.socket() as taken:
+        taken.bind(("127.0.0.1", 0))
+        taken.listen()
+        port = str(taken.getsockname()[1])
+        argv = [a.replace("{taken}", port) for a in args]
+        result = subprocess.run(
+            [sys.executable, "-m", "emorl.cli", "view", str(run_folder), *argv],
+            capture_output=True, text=True, timeout=60,
+        )  # fmt: skip
+    assert result.returncode == 1
+    lines = result.stderr.strip().splitlines()
+    assert len(lines) == 1 and message.replace("{taken}", port) in lines[0], result.stderr

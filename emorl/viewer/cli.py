@@ -3,7 +3,9 @@
 from __future__ import annotations
 
 import dataclasses
+import errno
 import os
+import socket
 import sys
 from pathlib import Path
 
@@ -13,6 +15,7 @@ from emorl.viewer.defaults import DEFAULT_HOST, DEFAULT_PORT, EXPORT_FPS, EXPORT
 
 PROG = "emorl view"
 BYTES_PER_MB = 1e6
+MAX_PORT = 65535
 NICE_FALLBACK = 19
 """Where idle scheduling is missing (not Linux), the lowest ordinary priority."""
 
@@ -25,8 +28,9 @@ class ViewOptions:
     """A run folder (emorl run) or a sweep folder (emorl sweep)."""
     host: str = DEFAULT_HOST
     """Address to bind; the default serves this machine only."""
-    port: int = DEFAULT_PORT
-    """Port to listen on (the next free one if it is taken)."""
+    port: int | None = None
+    """Port to listen on. Left out: 8080, or the next free one if that is taken; a port
+    given here is used or refused (an SSH tunnel points at it)."""
     follow: bool = False
     """The run is being written: wait for its first rows, then follow it live."""
     export: Path | None = None
@@ -41,10 +45,39 @@ class ViewOptions:
     """Yield the CPU to the run being followed (idle priority until it ends)."""
 
     def __post_init__(self):
+        if self.port is not None and not 0 <= self.port <= MAX_PORT:
+            raise ValueError(f"port = {self.port}: give a port 1 .. {MAX_PORT} (0: any free one)")
         if not self.export_fps > 0:
             raise ValueError(f"export_fps = {self.export_fps}: must be > 0 frames per second")
         if self.export_max_frames < 2:
             raise ValueError(f"export_max_frames = {self.export_max_frames}: must be >= 2")
+
+
+def check_address(host: str, port: int) -> None:
+    """Refuse, in one line and at once, an address this machine cannot listen on: a host
+    that does not resolve or is not one of its addresses, or a named port already taken.
+    (viser's server thread would die on it, and the viewer would wait forever.)"""
+    try:
+        family, kind, proto, _, address = socket.getaddrinfo(host, port, type=socket.SOCK_STREAM)[0]
+    except socket.gaierror as error:
+        raise ValueError(
+            f"--host {host!r} does not resolve ({error.strerror}); give an address of this"
+            " machine, such as 127.0.0.1"
+        ) from None
+    with socket.socket(family, kind, proto) as probe:
+        probe.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+        try:
+            probe.bind(address)
+        except OSError as error:
+            if error.errno == errno.EADDRINUSE:
+                raise ValueError(
+                    f"--port {port} is in use on {host}; pick another, or leave --port out to"
+                    f" take {DEFAULT_PORT} or the next free port"
+                ) from None
+            raise ValueError(
+                f"--host {host} {port}: cannot listen there ({error.strerror}); give an"
+                " address of this machine, such as 127.0.0.1"
+            ) from None
 
 
 def view(options: ViewOptions) -> None:
@@ -75,7 +108,12 @@ def view(options: ViewOptions) -> None:
             print(f"{PROG}: wrote {out} ({out.stat().st_size / BYTES_PER_MB:.1f} MB)")
             return
         on_run_end = normal_priority if options.background else None
-        app = serve(path, host=options.host, port=options.port, on_run_end=on_run_end)
+        port = DEFAULT_PORT if options.port is None else options.port
+        if options.port is not None:
+            check_address(options.host, port)
+        else:
+            check_address(options.host, 0)  # the host must be ours; the default port may move
+        app = serve(path, host=options.host, port=port, on_run_end=on_run_end)
     except KeyboardInterrupt:
         return
     print(f"{PROG}: serving {path} at {app.url} (Ctrl-C to stop)", flush=True)

@@ -6,27 +6,17 @@ import subprocess
 import sys
 from pathlib import Path
 
-from emorl.viewer.defaults import DEFAULT_HOST, DEFAULT_PORT
+from emorl.viewer.defaults import DEFAULT_HOST
 
 
-def viewer_command(folder: Path, host: str = DEFAULT_HOST, port: int = DEFAULT_PORT) -> list[str]:
-    """The command line `launch_background` runs."""
-    return [
-        sys.executable,
-        "-m",
-        "emorl.viewer",
-        str(folder),
-        "--follow",
-        "--host",
-        host,
-        "--port",
-        str(port),
-        "--background",
-    ]
+def viewer_command(folder: Path, host: str = DEFAULT_HOST, port: int | None = None) -> list[str]:
+    """The command line `launch_background` runs (no port: the default, or the next free)."""
+    command = [sys.executable, "-m", "emorl.viewer", str(folder), "--follow", "--host", host]
+    return command + ([] if port is None else ["--port", str(port)]) + ["--background"]
 
 
 def launch_background(
-    folder: Path, host: str = DEFAULT_HOST, port: int = DEFAULT_PORT
+    folder: Path, host: str = DEFAULT_HOST, port: int | None = None
 ) -> subprocess.Popen:
     """Start `python -m emorl.viewer FOLDER --follow` and return at once.
 
