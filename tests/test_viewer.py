@@ -512,3 +512,27 @@ def test_a_bad_host_or_port_is_one_line_and_never_hangs(run_folder: Path, args, 
     assert result.returncode == 1
     lines = result.stderr.strip().splitlines()
     assert len(lines) == 1 and message.replace("{taken}", port) in lines[0], result.stderr
+
+
+def test_a_notice_answers_the_last_move_only(app: ViewerApp, browser):
+    """'No next death' goes away with the next move of the timeline and on a reload; the
+    jump rows carry no half-sentence tooltip."""
+    page = browser.new_page(viewport=VIEWPORT)
+    text = lambda: page.evaluate("document.body.innerText")  # noqa: E731
+    try:
+        page.goto(app.url)
+        _wait_for_scene(page)
+        _close_notifications(page)
+        app.set_frame(app.replay.n - 1)
+        page.get_by_role("button", name="decision").first.click()  # Next: none after the end
+        assert _wait(lambda: "no next decision" in text(), timeout=10.0), text()
+        page.get_by_role("button", name="-1 s").click()
+        assert _wait(lambda: "no next decision" not in text(), timeout=10.0), "notice stayed"
+        assert app.jump("decision", forward=True) is None  # the notice again, then a reload
+        assert _wait(lambda: "no next decision" in text(), timeout=10.0)
+        page.reload()
+        _wait_for_scene(page)
+        assert _wait(lambda: "no next decision" not in text(), timeout=10.0), "survived reload"
+        assert "Jump back to the last" not in page.content()
+    finally:
+        page.close()

@@ -110,6 +110,7 @@ class ViewerApp:
         except BaseException:
             self.server.stop()  # never leave a half-built viewer listening
             raise
+        self.server.on_client_connect(lambda _: self._note(""))  # a reload starts clean
         self._threads = [threading.Thread(target=self._play_loop, daemon=True)]
         self._threads[0].start()
         self._start_follower()
@@ -226,12 +227,10 @@ class ViewerApp:
             self._slider.on_update(self._on_slider)
             self._step = gui.add_button_group("Nudge", list(STEP_OPTIONS))
             self._step.on_click(self._on_step)
-            self._next = gui.add_button_group(
-                "Next", [EVENT_LABELS[k] for k in EVENT_KINDS], hint="Jump forward to the next"
-            )
+            self._next = gui.add_button_group("Next", [EVENT_LABELS[k] for k in EVENT_KINDS])
             self._next.on_click(lambda event: self._on_jump(event, forward=True))
             self._previous = gui.add_button_group(
-                "Previous", [EVENT_LABELS[k] for k in EVENT_KINDS], hint="Jump back to the last"
+                "Previous", [EVENT_LABELS[k] for k in EVENT_KINDS]
             )
             self._previous.on_click(lambda event: self._on_jump(event, forward=False))
             self._follow = gui.add_checkbox(
@@ -373,6 +372,8 @@ class ViewerApp:
         if user and self.replay.running:
             self.following = frame == last
             self._follow.value = self.following
+        if user:
+            self._note("")  # a notice ("no next death") answers the last move only
         self._plots_dirty = True
 
     def _note(self, text: str) -> None:
