@@ -127,3 +127,33 @@ def test_every_reported_metric_is_windowed_as_the_header_says(tmp_path):
         late = np.mean([point[metric] for point in curve[2:]])
         assert settled(summary, metric, 0.5) == pytest.approx(late)
     assert 0.0 <= summary["hungry_fraction"] <= 1.0
+
+
+def test_holm_correction_turns_a_lone_marginal_claim_inconclusive():
+    from emorl.experiments.report import correct_family
+
+    rows = [
+        {"p_value": 0.03, "verdict": "reproduced", "why": "p = 0.03"},
+        {"p_value": 0.001, "verdict": "reproduced", "why": "p = 0.001"},
+        {"p_value": 0.4, "verdict": "inconclusive", "why": "p = 0.4"},
+        {"claim": "no data", "verdict": "inconclusive", "why": "fewer than 2 trials"},
+    ]
+    correct_family(rows, alpha=0.05)
+    assert [r["holm"] for r in rows[:3]] == ["0.06", "0.003", "0.4"]
+    assert [r["verdict"] for r in rows] == ["inconclusive", "reproduced", "inconclusive",
+                                            "inconclusive"]  # fmt: skip
+    assert "Holm" in rows[0]["why"] and "holm" not in rows[3]
+
+
+def test_the_permutation_column_tests_the_same_hypothesis():
+    from emorl.experiments import stats
+
+    rng = np.random.default_rng(1)
+    a, b = rng.normal(0.0, 1.0, 12), rng.normal(1.5, 1.0, 12)
+    welch = stats.compare(a, b, alternative="less").p_value
+    permuted = stats.permutation_p(a, b, "less")
+    assert permuted < 0.01 and welch < 0.01
+    assert abs(np.log10(permuted) - np.log10(welch)) < 1.0, (permuted, welch)
+    same = rng.normal(0.0, 1.0, 12)
+    assert stats.permutation_p(same, same + 0.01, "equivalent", margin=1.0) < 0.05
+    assert stats.permutation_p(a, b, "not greater", margin=0.1) < 0.05

@@ -56,6 +56,23 @@ the time a fed robot takes to starve, and starts every behaviour's value at the 
 return (1 / (1 - 0.9)), so a behaviour no early decision happened to try is still tried
 (docs/experiments.md, "A learner that beats random selection")."""
 
+PILOT_DURATION = 14400.0
+"""Simulated seconds per pilot trial: four hours, long enough to see whether the learning
+curves have settled and to measure each metric's spread between seeds."""
+PILOT_CURVE_WINDOW = 600.0
+"""Learning-curve window of the pilot: 24 points per trial."""
+
+PILOT: dict[str, dict[str, Any]] = {
+    "emotion": PAPER["emotion"],
+    "timed-discount": LEARNING["timed-discount"],
+    "actions": PAPER["actions"],
+    "random": PAPER["random"],
+    "arbiter": PAPER["arbiter"],
+}
+"""The pilot behind the claims' protocol: both learners, the action-level controller, and
+the two references (random selection, the hand-written arbiter) whose gap sets the
+margins (docs/experiments.md, "Protocol")."""
+
 PRESETS: dict[str, dict[str, dict[str, Any]]] = {
     "calibration": {name: PAPER[name] for name in CALIBRATION},
     "paper": {
@@ -63,4 +80,8 @@ PRESETS: dict[str, dict[str, dict[str, Any]]] = {
         for name, c in PAPER.items()
     },
     "learning": {name: {"duration": LEARNING_DURATION, **c} for name, c in LEARNING.items()},
+    "pilot": {
+        name: {"duration": PILOT_DURATION, "curve_window": PILOT_CURVE_WINDOW, **c}
+        for name, c in PILOT.items()
+    },
 }

@@ -103,7 +103,8 @@ def collect(root: Path, cfg: ReportConfig) -> tuple[dict[str, dict[str, np.ndarr
             continue
         per = values.setdefault(item["condition"], {m: [] for m in METRICS})
         for metric in METRICS:
-            per[metric].append(settled(item["summary"], metric, cfg.settled_fraction))
+            if metric in item["summary"]:  # an older summary may lack a newer metric
+                per[metric].append(settled(item["summary"], metric, cfg.settled_fraction))
         per.setdefault("_summaries", []).append(item["summary"])
     arrays = {
         c: {m: (np.asarray(v) if m != "_summaries" else v) for m, v in per.items()}
@@ -113,6 +114,8 @@ def collect(root: Path, cfg: ReportConfig) -> tuple[dict[str, dict[str, np.ndarr
 
 
 def _fmt_ci(values: np.ndarray) -> str:
+    if len(values) == 0:
+        return "n/a"
     if len(values) < 2:
         return f"{values.mean():.3g} (n={len(values)})" if len(values) else "n/a"
     ci = stats.mean_ci(values)
@@ -127,27 +130,51 @@ def judge(claim: Claim, data, cfg: ReportConfig) -> dict[str, str]:
     b = data.get(claim.b, {}).get(claim.metric)
     if a is None or b is None or len(a) < 2 or len(b) < 2:
         missing = [c for c, v in ((claim.a, a), (claim.b, b)) if v is None or len(v) < 2]
-        row.update(a="n/a", b="n/a", test="-", p="-", verdict="inconclusive",
+        row.update(a="n/a", b="n/a", difference="-", test="-", p="-", holm="-",
+                   permutation="-", verdict="inconclusive",
                    why=f"fewer than 2 finished trials of {', '.join(missing)}")  # fmt: skip
         return row
     margin = getattr(cfg, claim.margin) if claim.margin else None
     v = stats.verdict(a, b, claim.rule, margin=margin, alpha=cfg.alpha)
     evidence = v.evidence[0]
     test = evidence.test + (f", margin {margin:g}" if margin is not None else "")
+    diff = stats.difference_ci(a, b)
     row.update(
         a=_fmt_ci(a),
         b=_fmt_ci(b),
+        difference=f"{diff.difference:.3g} [{diff.low:.3g}, {diff.high:.3g}]",
         test=f"{claim.rule}: {test}",
         p=f"{evidence.p_value:.3g}",
+        p_value=evidence.p_value,
+        permutation=f"{stats.permutation_p(a, b, claim.rule, margin):.3g}",
+        holm="-",
         verdict=v.outcome,
         why=v.reason,
     )
     return row
 
 
-COLUMNS = ("claim", "compared", "metric", "a", "b", "test", "p", "verdict")
+def correct_family(rows: list[dict[str, Any]], alpha: float) -> None:
+    """Holm's correction across a family of claims (those judged from data): each row gets
+    its adjusted p, and a claim whose adjusted p is not below alpha is no longer reproduced
+    but inconclusive, however small its own p."""
+    judged = [r for r in rows if "p_value" in r]
+    adjusted = stats.holm([r["p_value"] for r in judged]) if judged else []
+    for row, p in zip(judged, adjusted, strict=True):
+        row["holm"] = f"{p:.3g}"
+        if row["verdict"] == "reproduced" and not p < alpha:
+            row["verdict"] = "inconclusive"
+            row["why"] += (
+                f"; but not after Holm's correction across the {len(judged)} claims"
+                f" (adjusted p = {p:.3g})"
+            )
+
+
+COLUMNS = ("claim", "compared", "metric", "a", "b", "difference", "test", "p", "holm",
+           "permutation", "verdict")  # fmt: skip
 HEADERS = ("claim", "conditions (a vs b)", "metric", "a: mean [95 % CI]", "b: mean [95 % CI]",
-           "test", "p", "verdict")  # fmt: skip
+           "a - b [95 % CI]", "test", "p", "p (Holm)", "p (permutation)",
+           "verdict")  # fmt: skip
 
 
 def _md_table(rows: list[dict[str, str]], columns, headers) -> list[str]:
@@ -232,6 +259,7 @@ def report(root: Path, out: Path | None = None, cfg: ReportConfig = ReportConfig
     data, failed = collect(root, cfg)
     present = set(data) | {f["condition"] for f in failed}
     rows = [judge(c, data, cfg) for c in CLAIMS if {c.a, c.b} <= present]
+    correct_family(rows, cfg.alpha)  # the claims are one family; supporting rows are not
     support = [judge(c, data, cfg) for c in SUPPORTING if {c.a, c.b} <= present]
     names = figures(root, data, out / FIGURES) if data else []
 
@@ -248,8 +276,9 @@ def report(root: Path, out: Path | None = None, cfg: ReportConfig = ReportConfig
            f"{cfg.settled_fraction:.0%} of each run, mean and 95 % t-interval over seeds. "
            f"Tests: Welch t-tests (one-sided in the claimed direction), TOST for "
            f"'no difference' (margin {cfg.deaths_margin:g} deaths/h), non-inferiority for "
-           f"'at least as good'; alpha = {cfg.alpha:g}. A claim that does not reproduce is "
-           "reported as such.", ""]  # fmt: skip
+           f"'at least as good'; alpha = {cfg.alpha:g}, with Holm's correction across the "
+           "claims; a permutation test of the same hypothesis as a robustness column. A "
+           "claim that does not reproduce is reported as such.", ""]  # fmt: skip
     if rows:
         md += ["## Claims", ""] + _md_table(rows, COLUMNS, HEADERS) + [""]
         md += ["Why each verdict:", ""] + [f"- {r['claim']}: {r['why']}" for r in rows] + [""]

@@ -37,6 +37,9 @@ METRICS = {
     "hungry_fraction": f"time hungry (energy < {HUNGRY_ENERGY:g})",
 }
 """The numbers of summary.json the report compares, with their labels."""
+ADDED_METRICS = ("hungry_fraction",)
+"""Metrics newer than some summaries: a summary written before one existed lacks it, and
+the report shows it as n/a for that trial instead of calling the trial broken."""
 SUMMARY_TABLES = {"learning_curve": list, "time_per_emotion": dict}
 """Fields of summary.json the report reads as a list or a table."""
 
@@ -48,6 +51,8 @@ def summary_problem(summary: Any) -> str | None:
         return "summary.json is not a table of fields"
     for name in METRICS:
         value = summary.get(name)
+        if value is None and name in ADDED_METRICS and name not in summary:
+            continue
         if isinstance(value, bool) or not isinstance(value, int | float):
             return f"summary.json field {name!r} is {value!r}, not a number"
     for name, kind in SUMMARY_TABLES.items():

@@ -387,6 +387,22 @@ def holm(p_values: Sequence[float]) -> list[float]:
 # --- verdicts -----------------------------------------------------------------------------
 
 
+def permutation_p(a: Sample, b: Sample, claim: Claim, margin: float | None = None) -> float:
+    """The p-value a permutation test gives the same hypothesis as :func:`verdict`'s test
+    of ``claim``: a robustness check that assumes no normality (label exchange of the
+    trials, exact where scipy can enumerate the arrangements)."""
+    _check_choice(claim, "claim", _CLAIMS)
+    xa, xb = _sample(a, "a"), _sample(b, "b")
+    if claim in ("greater", "less"):
+        return _permutation_p(xa, xb, 0.0, claim)
+    m = _check_margin(margin)
+    if claim == "equivalent":
+        return max(_permutation_p(xa, xb, -m, "greater"), _permutation_p(xa, xb, m, "less"))
+    if claim == "not less":
+        return _permutation_p(xa, xb, -m, "greater")
+    return _permutation_p(xa, xb, m, "less")
+
+
 def _fmt(c: Comparison) -> str:
     return (
         f"{c.test} ({c.alternative}) p={c.p_value:.3g}, mean diff={c.mean_diff:.3g}, "
