@@ -536,3 +536,25 @@ def test_a_notice_answers_the_last_move_only(app: ViewerApp, browser):
         assert "Jump back to the last" not in page.content()
     finally:
         page.close()
+
+
+def test_the_step_box_holds_a_default_runs_six_digit_steps(app: ViewerApp, browser):
+    """A default run has 180,000 steps; the slider's number box must show 179999 whole
+    (it showed 149999 as '.49999'). Measured with the box's own font in chromium."""
+    page = browser.new_page(viewport=VIEWPORT)
+    try:
+        page.goto(app.url)
+        _wait_for_scene(page)
+        room = page.evaluate(
+            """() => [...document.querySelectorAll('.mantine-NumberInput-input')]
+                .filter(i => i.getBoundingClientRect().width > 0).map(i => {
+                  const s = getComputedStyle(i);
+                  const c = document.createElement('canvas').getContext('2d');
+                  c.font = s.font;
+                  const pad = parseFloat(s.paddingLeft) + parseFloat(s.paddingRight);
+                  const inner = i.clientWidth - pad;
+                  return inner - c.measureText('179999').width; })"""
+        )
+        assert room and min(room) >= 0, f"a number box is too narrow by {-min(room):.1f} px"
+    finally:
+        page.close()

@@ -210,6 +210,11 @@ class ViewerApp:
     def _build_gui(self) -> None:
         gui, style = self.server.gui, self.style
         gui.set_panel_label("emorl replay")
+        width = f"{style.plots.number_box_em}em"  # our one addition to viser's page style
+        gui.add_html(
+            "<style>.mantine-Flex-root > .mantine-NumberInput-root"
+            f" {{ flex: 0 0 {width} !important; width: {width} !important; }}</style>"
+        )
         self._title = gui.add_markdown("")
         if self.target.is_sweep:
             self._build_sweep_picker()

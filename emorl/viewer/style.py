@@ -106,6 +106,9 @@ class PlotStyle:
     """Width of the plot panel docked on the right (px)."""
     controls_width: int = 360
     """Width of the timeline panel docked on the left (px)."""
+    number_box_em: float = 5.5
+    """Width of a slider's number box (em): viser's 3 em clips a default run's six-digit
+    steps (149999 showed as .49999)."""
 
 
 @dataclasses.dataclass(frozen=True)
