@@ -183,6 +183,20 @@ def _wait_for_scene(page) -> None:
     )
 
 
+MOVED = 10.0
+"""Mean grey-level change of the 3D view beyond which the camera has moved (one step of
+the robot changes a few pixels; a turned view changes most of them)."""
+
+
+def _view_change(page, first: bytes, second: bytes) -> float:
+    """Mean absolute grey-level change of the 3D canvas between two page screenshots."""
+    box = page.locator(SCENE_CANVAS).first.bounding_box()
+    crop = (box["x"], box["y"], box["x"] + box["width"], box["y"] + box["height"])
+    a, b = (np.asarray(Image.open(io.BytesIO(p)).convert("L").crop(crop), float)
+            for p in (first, second))  # fmt: skip
+    return float(np.abs(a - b).mean())
+
+
 def _canvas_spread(page, png: bytes) -> float:
     """Grey-level spread of the 3D canvas in a page screenshot: 0 for a blank canvas."""
     box = page.locator(SCENE_CANVAS).first.bounding_box()
@@ -556,5 +570,48 @@ def test_the_step_box_holds_a_default_runs_six_digit_steps(app: ViewerApp, brows
                   return inner - c.measureText('179999').width; })"""
         )
         assert room and min(room) >= 0, f"a number box is too narrow by {-min(room):.1f} px"
+    finally:
+        page.close()
+
+
+def test_the_keyboard_plays_steps_and_jumps(app: ViewerApp, browser, tmp_path):
+    """Space plays and pauses, J and L step, shift+J and L move a second, N jumps to the
+    next event and shift+N back, 1 to the next decision: pressed in chromium, and the 3D
+    view stays where it was (viser's camera keys are left alone)."""
+    page = browser.new_page(viewport=VIEWPORT)
+    try:
+        page.goto(app.url)
+        _wait_for_scene(page)
+        _close_notifications(page)
+        page.mouse.click(VIEWPORT["width"] // 2, VIEWPORT["height"] // 2)  # focus the 3D view
+        app.set_frame(100)
+        time.sleep(SETTLE_S)
+        before = page.screenshot()
+        page.keyboard.press("L")
+        assert _wait(lambda: app.frame == 101, timeout=10.0), app.frame
+        page.keyboard.press("J")
+        assert _wait(lambda: app.frame == 100, timeout=10.0), app.frame
+        page.keyboard.press("L")
+        assert _wait(lambda: app.frame == 101, timeout=10.0), app.frame
+        time.sleep(SETTLE_S)
+        assert _view_change(page, before, page.screenshot()) < MOVED, "the camera moved"
+        page.keyboard.press("Shift+J")
+        second = round(1.0 / app.replay.dt)
+        assert _wait(lambda: app.frame == 101 - second, timeout=10.0), app.frame
+        start = app.frame
+        after = min(f for k in ("decision", "death", "collision", "emotion")
+                    if (f := next_event(app.replay, k, start)) is not None)  # fmt: skip
+        page.keyboard.press("N")
+        assert _wait(lambda: app.frame == after, timeout=10.0), (app.frame, after)
+        page.keyboard.press("Shift+N")
+        assert _wait(lambda: app.frame < after, timeout=10.0)
+        decision = next_event(app.replay, "decision", app.frame)
+        page.keyboard.press("1")
+        assert _wait(lambda: app.frame == decision, timeout=10.0)
+        page.keyboard.press("Space")
+        assert _wait(lambda: app.playing, timeout=10.0), "space did not play"
+        page.keyboard.press("Space")
+        assert _wait(lambda: not app.playing, timeout=10.0), "space did not pause"
+        page.screenshot(path=str(tmp_path / "keys.png"))
     finally:
         page.close()

@@ -46,6 +46,24 @@ EVENT_LABELS = {
 }
 STEP_OPTIONS = {"-1 s": -1.0, "-1": -1, "+1": 1, "+1 s": 1.0}
 """Step buttons: ints are control steps, floats are simulated seconds."""
+KEYS: dict[tuple[str, str | None], tuple[str, str]] = {
+    ("space", None): ("Play / pause", "play"),
+    ("K", None): ("Play / pause", "play"),
+    ("L", None): ("Step forward", "+1"),
+    ("J", None): ("Step back", "-1"),
+    ("L", "shift"): ("One second forward", "+1 s"),
+    ("J", "shift"): ("One second back", "-1 s"),
+    ("N", None): ("Next event (any kind)", "next"),
+    ("N", "shift"): ("Previous event (any kind)", "previous"),
+    ("1", None): ("Next decision", "decision"),
+    ("2", None): ("Next death", "death"),
+    ("3", None): ("Next collision", "collision"),
+    ("4", None): ("Next emotion change", "emotion"),
+}
+"""Keyboard commands, (key, modifier) -> (what the command palette shows, what it does): a
+STEP_OPTIONS nudge, play, or a jump (a kind of EVENT_KINDS, or any event). The arrows and
+W A S D Q E are viser's keyboard camera (a press would move the view too), so the
+timeline takes the video players' J K L."""
 TRAIL_RANGE = (0.0, 600.0, 5.0)
 """Trail slider: min, max, step (simulated seconds)."""
 WINDOW_RANGE = (5.0, 600.0, 5.0)
@@ -147,14 +165,26 @@ class ViewerApp:
             self._speed.value = label
 
     def jump(self, kind: str, forward: bool = True) -> int | None:
-        """Go to the next (or previous) event of a kind in EVENT_KINDS; None if there is none."""
+        """Go to the next (or previous) event of a kind in EVENT_KINDS, or of any kind
+        ("any"); None if there is none."""
         with self._lock:
-            frame = next_event(self.replay, kind, self.frame, forward)
-            if frame is None:
-                self._note(f"no {'next' if forward else 'previous'} {EVENT_LABELS[kind]}")
+            kinds = EVENT_KINDS if kind == "any" else (kind,)
+            frames = [next_event(self.replay, k, self.frame, forward) for k in kinds]
+            frames = [f for f in frames if f is not None]
+            if not frames:
+                what = "event" if kind == "any" else EVENT_LABELS[kind]
+                self._note(f"no {'next' if forward else 'previous'} {what}")
                 return None
+            frame = min(frames) if forward else max(frames)
             self._show(frame, user=True)
             return frame
+
+    def nudge(self, option: str) -> None:
+        """Move by one of STEP_OPTIONS: control steps (int) or simulated seconds (float)."""
+        amount = STEP_OPTIONS[option]
+        with self._lock:
+            steps = round(amount / self.replay.dt) if isinstance(amount, float) else amount
+            self._show(self.frame + steps, user=True)
 
     def select(self, condition: str, seed: int) -> None:
         """Switch to another trial of the sweep, without restarting the server."""
@@ -246,6 +276,9 @@ class ViewerApp:
             self._follow.on_update(self._on_follow)
         self._readout = gui.add_markdown("")
         self._notice = gui.add_markdown("")
+        for (key, modifier), (label, action) in KEYS.items():
+            command = gui.add_command(label, hotkey=key, modifier=modifier)
+            command.on_trigger(lambda _, action=action: self._on_key(action))
         with gui.add_folder("Display", expand_by_default=False):
             low, high, step = TRAIL_RANGE
             trail = gui.add_slider(
@@ -328,10 +361,17 @@ class ViewerApp:
         self.speed = float(self._speed.value.rstrip("x"))
 
     def _on_step(self, _: viser.GuiEvent) -> None:
-        amount = STEP_OPTIONS[self._step.value]
-        with self._lock:
-            steps = round(amount / self.replay.dt) if isinstance(amount, float) else amount
-            self._show(self.frame + steps, user=True)
+        self.nudge(self._step.value)
+
+    def _on_key(self, action: str) -> None:
+        if action == "play":
+            self.play(not self.playing)
+        elif action in STEP_OPTIONS:
+            self.nudge(action)
+        elif action in ("next", "previous"):
+            self.jump("any", forward=action == "next")
+        else:
+            self.jump(action, forward=True)
 
     def _on_jump(self, event: viser.GuiEvent, forward: bool) -> None:
         label = event.target.value
