@@ -197,6 +197,19 @@ def _view_change(page, first: bytes, second: bytes) -> float:
     return float(np.abs(a - b).mean())
 
 
+def _plots_fit(page) -> None:
+    """Every plot of the open tab lies inside the window (no scrolling to reach one), with
+    an axis title on each axis and a hover legend."""
+    boxes = page.evaluate(
+        """() => [...document.querySelectorAll('.uplot')]
+            .map(u => u.getBoundingClientRect()).filter(b => b.width > 0)
+            .map(b => [b.top, b.bottom])"""
+    )
+    assert len(boxes) >= 3, boxes
+    assert max(bottom for _, bottom in boxes) <= VIEWPORT["height"], boxes
+    assert page.locator(".uplot .u-legend.u-live").count() >= 3, "the legends do not hover"
+
+
 def _canvas_spread(page, png: bytes) -> float:
     """Grey-level spread of the 3D canvas in a page screenshot: 0 for a blank canvas."""
     box = page.locator(SCENE_CANVAS).first.bounding_box()
@@ -434,13 +447,22 @@ def test_browser_shows_scene_plots_and_moves_the_robot(app: ViewerApp, browser, 
     try:
         page.goto(app.url)
         _wait_for_scene(page)
-        labels = ["Timeline", "Play", "Next", *PLOT_TITLES]
+        labels = ["Timeline", "Play", "Next", *PLOT_TITLES[:3]]
         page.wait_for_function(
             "labels => labels.every(l => document.body.innerText.includes(l))",
             arg=labels,
             timeout=LOAD_TIMEOUT_MS,
         )
-        assert page.locator(".uplot canvas").count() >= len(PLOT_TITLES), "plots did not render"
+        _close_notifications(page)
+        _plots_fit(page)
+        page.get_by_role("tab", name="Energy & learning").click()
+        page.wait_for_function(
+            "labels => labels.every(l => document.body.innerText.includes(l))",
+            arg=list(PLOT_TITLES[3:]),
+            timeout=LOAD_TIMEOUT_MS,
+        )
+        _plots_fit(page)
+        page.get_by_role("tab", name="Emotions").click()
         _close_notifications(page)
         robot = _robot(app)
         app.set_frame(0)

@@ -298,8 +298,7 @@ class ViewerApp:
             self._channel = gui.add_dropdown("Feeling channel", channels or [""])
             self._channel.on_update(lambda _: self._set_channel(self._channel.value))
         panel = gui.add_panel()
-        with panel.add_tab("Plots", viser.Icon.CHART_LINE):
-            self.plots = PlotPanel(self.server, self.replay, style.plots)
+        self.plots = PlotPanel(self.server, self.replay, style.plots, panel)
         panel.dock_right()
         panel.set_width(style.plots.panel_width)
         gui.main_panel.dock_left()

@@ -9,6 +9,7 @@ get interpolated values there, so nothing else changes.
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 
 import numpy as np
@@ -55,6 +56,21 @@ class Chart:
     title: str
     lines: tuple[Line, ...]
     y_range: tuple[float, float] | None = None
+    y_label: str = ""
+    """The y axis' title, with its unit."""
+    min_span: float = 0.0
+    """Least y range shown (around the data) when `y_range` is not fixed: a nearly flat
+    series would otherwise get a single tick."""
+
+
+TIME_LABEL = "simulated time (s)"
+PLOT_TABS = {
+    "Emotions": ("emotion", "feeling", "hormone"),
+    "Energy & learning": ("energy", "reward", "q"),
+}
+"""The plots by tab: three a tab, so that each tab's plots fit a 1000 px high window."""
+SYNC_KEY = "emorl-plots"
+"""uPlot cursor-sync group: hovering one plot shows the same time on all."""
 
 
 def emotion_chart(replay: Replay, style: PlotStyle) -> Chart:
@@ -65,10 +81,10 @@ def emotion_chart(replay: Replay, style: PlotStyle) -> Chart:
     ]
     if threshold is not None:
         lines.append(Line("threshold", style.threshold_rgb, constant=float(threshold), dashed=True))
-    return Chart("Emotion intensities", tuple(lines), UNIT_RANGE)
+    return Chart("Emotion intensities", tuple(lines), UNIT_RANGE, "intensity (0..1)")
 
 
-def feeling_chart(replay: Replay, channel: str) -> Chart:
+def feeling_chart(replay: Replay, channel: str, style: PlotStyle) -> Chart:
     names = replay.names("sensation")
     rgb = CHANNEL_RGB[names.index(channel) % len(CHANNEL_RGB)] if channel in names else FALLBACK_RGB
     return Chart(
@@ -77,24 +93,32 @@ def feeling_chart(replay: Replay, channel: str) -> Chart:
             Line("sensation", rgb, f"sensation_{channel}", dashed=True),
             Line("feeling", rgb, f"feeling_{channel}"),
         ),
+        y_label="level (0..1)",
+        min_span=style.min_span,
     )
 
 
-def hormone_chart(replay: Replay) -> Chart:
+def hormone_chart(replay: Replay, style: PlotStyle) -> Chart:
     names = replay.names("hormone")
     lines = tuple(
         Line(name, CHANNEL_RGB[i % len(CHANNEL_RGB)], f"hormone_{name}")
         for i, name in enumerate(names)
     )
-    return Chart("Hormones", lines)
+    return Chart("Hormones", lines, y_label="hormone level", min_span=style.min_span)
 
 
 def energy_chart(replay: Replay) -> Chart:
-    return Chart("Energy", (Line("energy", EMOTION_RGB["happiness"], "energy"),), UNIT_RANGE)
+    return Chart(
+        "Energy",
+        (Line("energy", EMOTION_RGB["happiness"], "energy"),),
+        UNIT_RANGE,
+        "energy (full = 1)",
+    )
 
 
-def reward_chart(replay: Replay) -> Chart:
-    return Chart("Reward", (Line("reward", EMOTION_RGB["sadness"], "reward"),))
+def reward_chart(replay: Replay, style: PlotStyle) -> Chart:
+    line = Line("reward", EMOTION_RGB["sadness"], "reward")
+    return Chart("Reward", (line,), y_label="reward (-1..1)", min_span=style.min_span)
 
 
 CHOSEN_COLUMN = "q_chosen"
@@ -106,7 +130,10 @@ def q_chart(replay: Replay, style: PlotStyle) -> Chart:
         Line(name, BEHAVIOUR_RGB.get(name, FALLBACK_RGB), f"q_{name}") for name in replay.names("q")
     ]
     lines.append(Line("running", style.cursor_rgb, CHOSEN_COLUMN, wide=True))
-    return Chart("Q values (wide: behaviour running)", tuple(lines))
+    return Chart(
+        "Q values (wide: behaviour running)", tuple(lines), y_label="Q (return)",
+        min_span=style.min_span,
+    )  # fmt: skip
 
 
 def chosen_q(replay: Replay) -> np.ndarray:
@@ -179,20 +206,49 @@ def chart_series(chart: Chart, style: PlotStyle) -> tuple[uplot.Series, ...]:
     return tuple(series)
 
 
-def chart_scales(chart: Chart) -> dict[str, uplot.Scale]:
+def chart_scales(
+    chart: Chart, y_range: tuple[float, float] | None = None
+) -> dict[str, uplot.Scale]:
     scales: dict[str, uplot.Scale] = {
         "x": uplot.Scale(time=False),
         CURSOR_SCALE: uplot.Scale(range=CURSOR_RANGE),
     }
-    if chart.y_range is not None:
-        scales["y"] = uplot.Scale(range=chart.y_range)
+    y_range = chart.y_range if chart.y_range is not None else y_range
+    if y_range is not None:
+        scales["y"] = uplot.Scale(range=y_range)
     return scales
+
+
+def chart_axes(chart: Chart) -> tuple[uplot.Axis, uplot.Axis]:
+    return uplot.Axis(label=TIME_LABEL), uplot.Axis(label=chart.y_label)
+
+
+def y_range(chart: Chart, data: tuple[np.ndarray, ...]) -> tuple[float, float] | None:
+    """The y range a chart with a `min_span` shows for this window's data (None: uPlot's
+    own, when the data already span enough)."""
+    if chart.y_range is not None or chart.min_span <= 0.0:
+        return None
+    values = np.concatenate([np.ravel(d) for d in data[1:-1]])  # the lines, not x or now
+    values = values[np.isfinite(values)]
+    if values.size == 0:
+        return None
+    low, high = float(values.min()), float(values.max())
+    if high - low >= chart.min_span:
+        return None
+    middle = (low + high) / 2.0
+    return middle - chart.min_span / 2.0, middle + chart.min_span / 2.0
 
 
 class PlotPanel:
     """The plot handles of one viewer, refreshed from the current replay and frame."""
 
-    def __init__(self, server: viser.ViserServer, replay: Replay, style: PlotStyle | None = None):
+    def __init__(
+        self,
+        server: viser.ViserServer,
+        replay: Replay,
+        style: PlotStyle | None = None,
+        panel: viser.PanelHandle | None = None,
+    ):
         self.server = server
         self.style = style or PlotStyle()
         self.window_seconds = self.style.window_seconds
@@ -202,26 +258,35 @@ class PlotPanel:
         self.charts = self._charts(replay)
         self.extra = {CHOSEN_COLUMN: chosen_q(replay)}
         self.handles: dict[str, viser.GuiUplotHandle] = {}
+        self.ranges: dict[str, tuple[float, float] | None] = {}
         index = window(replay, 0, self.window_seconds, self.style)
-        for key, chart in self.charts.items():
-            self.handles[key] = server.gui.add_uplot(
-                data=chart_data(replay, chart, self.extra, index, 0),
-                series=chart_series(chart, self.style),
-                title=chart.title,
-                scales=chart_scales(chart),
-                legend=uplot.Legend(show=True, live=False),
-                height=self.style.height,
-                padding=self.style.padding,
-            )
+        for tab, keys in PLOT_TABS.items():
+            place = panel.add_tab(tab, viser.Icon.CHART_LINE) if panel else contextlib.nullcontext()
+            with place:
+                for key in keys:
+                    chart = self.charts[key]
+                    data = chart_data(replay, chart, self.extra, index, 0)
+                    self.ranges[key] = y_range(chart, data)
+                    self.handles[key] = server.gui.add_uplot(
+                        data=data,
+                        series=chart_series(chart, self.style),
+                        title=chart.title,
+                        scales=chart_scales(chart, self.ranges[key]),
+                        axes=chart_axes(chart),
+                        legend=uplot.Legend(show=True, live=True),
+                        cursor=uplot.Cursor(sync=uplot.Cursor_Sync(key=SYNC_KEY)),
+                        height=self.style.height,
+                        padding=self.style.padding,
+                    )
         self.handles["q"].visible = has_q(replay)
 
     def _charts(self, replay: Replay) -> dict[str, Chart]:
         return {
             "emotion": emotion_chart(replay, self.style),
-            "feeling": feeling_chart(replay, self.channel),
-            "hormone": hormone_chart(replay),
+            "feeling": feeling_chart(replay, self.channel, self.style),
+            "hormone": hormone_chart(replay, self.style),
             "energy": energy_chart(replay),
-            "reward": reward_chart(replay),
+            "reward": reward_chart(replay, self.style),
             "q": q_chart(replay, self.style),
         }
 
@@ -235,7 +300,8 @@ class PlotPanel:
                 handle = self.handles[key]
                 handle.series = chart_series(chart, self.style)
                 handle.title = chart.title
-                handle.scales = chart_scales(chart)
+                handle.axes = chart_axes(chart)
+                handle.scales = chart_scales(chart, self.ranges.get(key))
         self.charts = charts
         self.handles["q"].visible = has_q(replay)
 
@@ -250,7 +316,12 @@ class PlotPanel:
             for key, chart in self.charts.items():
                 handle = self.handles[key]
                 if handle.visible:
-                    handle.data = chart_data(replay, chart, self.extra, index, frame)
+                    data = chart_data(replay, chart, self.extra, index, frame)
+                    wanted = y_range(chart, data)
+                    if wanted != self.ranges.get(key):  # only when the window needs another
+                        self.ranges[key] = wanted
+                        handle.scales = chart_scales(chart, wanted)
+                    handle.data = data
 
 
 def readout(replay: Replay, frame: int) -> str:

@@ -94,7 +94,10 @@ class PlotStyle:
     max_points: int = 400
     """Points per series sent per refresh at most: plots are subsampled beyond this."""
     height: int = 170
-    """Plot height in pixels."""
+    """Plot height in pixels: three plots a tab fit a 1000 px high window."""
+    min_span: float = 0.2
+    """Least y range of a plot without a fixed one, so that a nearly flat series (a Q value
+    that barely moves) gets several ticks instead of one."""
     padding: tuple[int, int, int, int] = (12, 24, 0, 0)
     """Top, right, bottom, left padding (px): room for the top tick label."""
     line_width: float = 1.5
