@@ -637,3 +637,36 @@ def test_the_keyboard_plays_steps_and_jumps(app: ViewerApp, browser, tmp_path):
         page.screenshot(path=str(tmp_path / "keys.png"))
     finally:
         page.close()
+
+
+def test_the_camera_follows_the_robot_looks_down_and_resets(app: ViewerApp, browser, tmp_path):
+    page = browser.new_page(viewport=VIEWPORT)
+    try:
+        page.goto(app.url)
+        _wait_for_scene(page)
+        _close_notifications(page)
+        assert _wait(lambda: len(app.server.get_clients()) == 1, timeout=10.0)
+        (client,) = app.server.get_clients().values()
+        app.set_frame(app.replay.n // 2)
+        time.sleep(SETTLE_S)
+        arena = page.screenshot()
+        page.get_by_role("combobox", name="View").click()  # the Camera > View dropdown
+        page.get_by_role("option", name="top-down").click()
+        assert _wait(lambda: app.camera_mode == "top-down", timeout=10.0)
+        assert _wait(lambda: client.camera.position[2] > 1.0, timeout=10.0)
+        np.testing.assert_allclose(client.camera.position[:2], 0.0, atol=1e-6)
+        time.sleep(SETTLE_S)
+        top = page.screenshot(path=str(tmp_path / "top-down.png"))
+        assert _view_change(page, arena, top) > MOVED, "the top-down view looks like the arena"
+        app.set_camera("follow")
+        robot = _robot(app).position
+        assert _wait(lambda: np.linalg.norm(client.camera.look_at - robot) < 1e-6, timeout=10.0)
+        app.set_frame(app.replay.n // 2 + round(2.0 / app.replay.dt))  # two seconds on
+        moved = _robot(app).position
+        assert _wait(lambda: np.linalg.norm(client.camera.look_at - moved) < 1e-6, timeout=10.0)
+        page.screenshot(path=str(tmp_path / "follow.png"))
+        app.set_camera("arena")  # the reset
+        position, look_at = app.scene.initial_camera()
+        assert _wait(lambda: np.allclose(client.camera.position, position), timeout=10.0)
+    finally:
+        page.close()

@@ -35,7 +35,7 @@ from emorl.viewer.data import (
 from emorl.viewer.defaults import DEFAULT_HOST, DEFAULT_PORT, EXPORT_FPS, EXPORT_MAX_FRAMES
 from emorl.viewer.live import RunWatcher
 from emorl.viewer.plots import PlotPanel, readout
-from emorl.viewer.scene import ReplayScene, check_model
+from emorl.viewer.scene import CAMERA_MODES, ReplayScene, check_model
 from emorl.viewer.style import PlaybackStyle, PlotStyle, SceneStyle
 
 EVENT_LABELS = {
@@ -112,6 +112,7 @@ class ViewerApp:
         self.playing = False
         self.speed = self.style.playback.default_speed
         self.following = replay.running
+        self.camera_mode = "arena"
         self._lock = threading.RLock()
         self._stop = threading.Event()
         self._plots_dirty = True
@@ -178,6 +179,25 @@ class ViewerApp:
             frame = min(frames) if forward else max(frames)
             self._show(frame, user=True)
             return frame
+
+    def set_camera(self, mode: str) -> None:
+        """Put every viewer's camera in a mode of CAMERA_MODES (again: a reset of the view);
+        'follow' then rides with the robot as the timeline moves."""
+        if mode not in CAMERA_MODES:
+            raise ValueError(f"camera {mode!r}: choose one of {', '.join(CAMERA_MODES)}")
+        with self._lock:
+            self.camera_mode = mode
+            if self._camera.value != mode:
+                self._camera.value = mode
+            self._place_cameras()
+
+    def _place_cameras(self) -> None:
+        position, look_at, up = self.scene.camera(self.camera_mode, self.frame)
+        for client in self.server.get_clients().values():
+            with client.atomic():
+                client.camera.up_direction = up
+                client.camera.position = position
+                client.camera.look_at = look_at
 
     def nudge(self, option: str) -> None:
         """Move by one of STEP_OPTIONS: control steps (int) or simulated seconds (float)."""
@@ -279,6 +299,11 @@ class ViewerApp:
         for (key, modifier), (label, action) in KEYS.items():
             command = gui.add_command(label, hotkey=key, modifier=modifier)
             command.on_trigger(lambda _, action=action: self._on_key(action))
+        with gui.add_folder("Camera"):
+            self._camera = gui.add_dropdown("View", list(CAMERA_MODES), initial_value="arena")
+            self._camera.on_update(lambda _: self.set_camera(self._camera.value))
+            reset = gui.add_button("Reset view", icon=viser.Icon.HOME)
+            reset.on_click(lambda _: self.set_camera(self._camera.value))
         with gui.add_folder("Display", expand_by_default=False):
             low, high, step = TRAIL_RANGE
             trail = gui.add_slider(
@@ -411,6 +436,8 @@ class ViewerApp:
         frame = int(np.clip(frame, 0, last))
         self.frame = frame
         self.scene.show(frame)
+        if self.camera_mode == "follow":
+            self._place_cameras()
         if self._slider.value != frame:
             self._slider.value = frame
         if user and self.replay.running:

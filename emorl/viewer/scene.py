@@ -162,6 +162,11 @@ class _Spinner:
     angles: np.ndarray
 
 
+CAMERA_MODES = ("arena", "follow", "top-down")
+"""The camera's modes: free over the whole arena (the mouse moves it), riding behind the
+robot, or straight down."""
+
+
 class ReplayScene:
     """Builds the scene for one run and poses it at any frame with `show(frame)`."""
 
@@ -470,6 +475,24 @@ class ReplayScene:
         distance = style.camera_distance * self.arena_half
         position = np.array([0.0, -np.cos(elevation), np.sin(elevation)]) * distance
         return position, np.zeros(3)
+
+    def camera(self, mode: str, frame: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Camera position, look-at and up direction of a mode of CAMERA_MODES at a frame:
+        'arena' (the whole arena, as at the start), 'top-down' (straight down, north up)
+        or 'follow' (behind and above the robot, looking at it)."""
+        style = self.style
+        if mode == "top-down":
+            height = style.top_down_distance * self.arena_half
+            return np.array([0.0, 0.0, height]), np.zeros(3), np.array([0.0, 1.0, 0.0])
+        if mode == "follow":
+            position, wxyz = self.pose(frame)
+            heading = vtf.SO3(wxyz).as_matrix()[:, 0]  # the robot's forward axis
+            back = -heading[:2] / max(np.linalg.norm(heading[:2]), 1e-9)
+            elevation = np.deg2rad(style.follow_elevation_deg)
+            offset = np.array([*back * np.cos(elevation), np.sin(elevation)])
+            return position + offset * style.follow_distance, position, np.array([0.0, 0.0, 1.0])
+        position, look_at = self.initial_camera()
+        return position, look_at, np.array([0.0, 0.0, 1.0])
 
     def remove(self) -> None:
         """Take every node of this scene out of the server (before building another run's)."""

@@ -81,6 +81,12 @@ class SceneStyle:
     camera_distance: float = 3.1
     """Initial camera distance in arena half-widths."""
     camera_fov_deg: float = 45.0
+    follow_distance: float = 0.6
+    """How far behind and above the robot the camera rides in *follow* mode (m)."""
+    follow_elevation_deg: float = 50.0
+    """Elevation of the follow camera above the robot's horizon (degrees)."""
+    top_down_distance: float = 3.2
+    """Height of the top-down camera, in arena half-widths."""
 
 
 @dataclasses.dataclass(frozen=True)
