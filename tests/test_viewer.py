@@ -670,3 +670,27 @@ def test_the_camera_follows_the_robot_looks_down_and_resets(app: ViewerApp, brow
         assert _wait(lambda: np.allclose(client.camera.position, position), timeout=10.0)
     finally:
         page.close()
+
+
+def test_the_body_wears_the_dominant_emotion_with_a_key(app: ViewerApp, browser):
+    from emorl.viewer.style import EMOTION_RGB
+
+    # The short test run is happy throughout: give a few of its frames the other states.
+    frames = {mood: 10 + 20 * i for i, mood in enumerate(EMOTION_RGB)}
+    dominant = app.replay.dominant
+    if dominant.dtype.kind == "U":  # room for the longest name
+        dominant = dominant.astype(f"<U{max(map(len, EMOTION_RGB))}")
+        object.__setattr__(app.replay, "dominant", dominant)  # the replay is frozen
+    for mood, frame in frames.items():
+        dominant[frame] = mood
+    for mood, frame in frames.items():
+        app.set_frame(frame)
+        assert tuple(app.scene.mood.color) == EMOTION_RGB[mood], mood
+    page = browser.new_page(viewport=VIEWPORT)
+    try:
+        page.goto(app.url)
+        _wait_for_scene(page)
+        text = page.evaluate("document.body.innerText")
+        assert "body and trail:" in text and all(m in text for m in EMOTION_RGB), text[:300]
+    finally:
+        page.close()

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import contextlib
 import dataclasses
+import html
 import io
 import itertools
 import os
@@ -36,7 +37,7 @@ from emorl.viewer.defaults import DEFAULT_HOST, DEFAULT_PORT, EXPORT_FPS, EXPORT
 from emorl.viewer.live import RunWatcher
 from emorl.viewer.plots import PlotPanel, readout
 from emorl.viewer.scene import CAMERA_MODES, ReplayScene, check_model
-from emorl.viewer.style import PlaybackStyle, PlotStyle, SceneStyle
+from emorl.viewer.style import EMOTION_RGB, PlaybackStyle, PlotStyle, SceneStyle
 
 EVENT_LABELS = {
     "decision": "decision",
@@ -74,6 +75,16 @@ def _quiet_server(host: str, port: int) -> viser.ViserServer:
     """A viser server that does not print its own banner: `emorl view` prints the URL."""
     with contextlib.redirect_stdout(io.StringIO()):
         return viser.ViserServer(host=host, port=port, verbose=False)
+
+
+def colour_key() -> str:
+    """The key to the body's and the trail's colours: one swatch per dominant state."""
+    swatches = "".join(
+        f"<span style='display:inline-block;width:0.8em;height:0.8em;margin:0 0.25em 0 0.6em;"
+        f"background:rgb{rgb};border-radius:2px'></span>{html.escape(name)}"
+        for name, rgb in EMOTION_RGB.items()
+    )
+    return f"<div style='font-size:0.85em;margin:0.3em 0.75em'>body and trail: {swatches}</div>"
 
 
 def _speed_label(speed: float) -> str:
@@ -295,6 +306,7 @@ class ViewerApp:
             )
             self._follow.on_update(self._on_follow)
         self._readout = gui.add_markdown("")
+        gui.add_html(colour_key())
         self._notice = gui.add_markdown("")
         for (key, modifier), (label, action) in KEYS.items():
             command = gui.add_command(label, hotkey=key, modifier=modifier)

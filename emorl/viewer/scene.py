@@ -293,7 +293,36 @@ class ReplayScene:
                 scene.add_mesh_trimesh(f"{self.body_paths[body]}/geoms", merge_geoms(model, geoms))
             )
         self._body_frames = frames
+        radius, height, z = self._body_cylinder()
+        shell = self.style.mood_shell_scale
+        self.mood = self._track(
+            scene.add_cylinder(
+                f"{ROBOT_PATH}/mood",
+                radius=radius * shell,
+                height=height * shell,
+                color=EMOTION_RGB["neutral"],
+                opacity=self.style.mood_opacity,
+                position=(0.0, 0.0, z),
+                cast_shadow=False,
+            )
+        )
+        self._last_mood: str | None = None
         return frames[self.robot_body]
+
+    def _body_cylinder(self) -> tuple[float, float, float]:
+        """Radius, height and centre height (in the robot's frame) of the robot's widest
+        cylinder: the body the dominant emotion's colour wraps."""
+        model = self.model
+        cylinders = [
+            g for g in range(model.ngeom)
+            if model.geom_bodyid[g] == self.robot_body
+            and model.geom_type[g] == mujoco.mjtGeom.mjGEOM_CYLINDER
+        ]  # fmt: skip
+        if not cylinders:
+            return 0.03, 0.03, 0.0
+        widest = max(cylinders, key=lambda g: model.geom_size[g][0])
+        radius, half = model.geom_size[widest][:2]
+        return float(radius), float(2.0 * half), float(model.geom_pos[widest][2])
 
     def _spinners(self) -> list[_Spinner]:
         """Wheels: the hinge each actuator drives spins at the recorded wheel speed.
@@ -467,6 +496,10 @@ class ReplayScene:
             self.trail.points = points
             self.trail.colors = colours
             self.label.text = f"{replay.dominant[frame]} · {replay.behaviour[frame]}"
+            mood = str(replay.dominant[frame])
+            if mood != self._last_mood:  # the body wears the dominant emotion's colour
+                self.mood.color = EMOTION_RGB.get(mood, FALLBACK_RGB)
+                self._last_mood = mood
 
     def initial_camera(self) -> tuple[np.ndarray, np.ndarray]:
         """Camera position and look-at: the whole arena, from the south, looking down."""

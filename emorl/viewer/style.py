@@ -74,6 +74,11 @@ class SceneStyle:
     trail_thickness: float = 0.002
     trail_height: float = 0.0015
     """Trail z (m), just above the floor."""
+    mood_shell_scale: float = 1.08
+    """The translucent shell in the dominant emotion's colour, around the robot's body:
+    its size relative to the body's cylinder."""
+    mood_opacity: float = 0.85
+    """Opacity of that shell: the body shows through, its colour reads at a glance."""
     label_height: float = 0.05
     """Height (m) of the state label above the robot's origin."""
     camera_elevation_deg: float = 65.0
