@@ -428,8 +428,10 @@ def test_sweep_switches_runs_without_restarting(sweep: Path):
         viewer.set_frame(viewer.replay.n - 1)
         x, y, _ = _recorded_pose(sweep / "random-1")[-1]
         np.testing.assert_allclose(_robot(viewer).position[:2], [x, y], atol=POSE_ATOL)
-        viewer.select("learned", 2)
+        viewer.set_frame(123)
+        viewer.select("learned", 2)  # another trial opens at the same simulated time
         assert viewer.replay.folder == sweep / "learned-2"
+        assert viewer.frame == 123 and viewer.replay.time[123] == pytest.approx(123 * 0.02)
         viewer.select("random", 2)  # not written yet: say so and keep showing learned-2
         assert viewer.replay.folder == sweep / "learned-2"
         assert "does not exist" in viewer._notice.content

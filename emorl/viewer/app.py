@@ -228,6 +228,7 @@ class ViewerApp:
             self._sync_picker()  # the pickers go back to the run still shown
             return
         with self._lock:
+            now = float(self.replay.time[self.frame])  # the other trial opens at this time
             self._generation += 1
             self.trial, self.replay = trial, replay
             self.scene.remove()
@@ -236,7 +237,7 @@ class ViewerApp:
             self.following = replay.running
             self._sync_run_widgets()
             self._note("")
-            self._show(self._start_frame(), user=False)
+            self._show(self._frame_at(now) if not self.following else self._start_frame(), False)
         self._start_follower()
 
     def close(self) -> None:
@@ -438,6 +439,10 @@ class ViewerApp:
             self._plots_dirty = True
 
     # ------------------------------------------------------------------ showing
+
+    def _frame_at(self, seconds: float) -> int:
+        """The row nearest a simulated time (the last row if the run is shorter)."""
+        return int(np.clip(np.searchsorted(self.replay.time, seconds), 0, self.replay.n - 1))
 
     def _start_frame(self) -> int:
         return self.replay.n - 1 if self.following else 0
