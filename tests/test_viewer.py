@@ -696,3 +696,22 @@ def test_the_body_wears_the_dominant_emotion_with_a_key(app: ViewerApp, browser)
         assert "body and trail:" in text and all(m in text for m in EMOTION_RGB), text[:300]
     finally:
         page.close()
+
+
+def test_every_plot_ticks_the_events_in_its_window(app: ViewerApp):
+    from emorl.viewer.plots import chart_data, tick_heights, window
+
+    replay, plots = app.replay, app.plots
+    kinds = [k for k in EVENT_KINDS if len(replay.events[k])]
+    assert kinds, "the test run has no events"
+    for kind in kinds:
+        frame = int(replay.events[kind][0])
+        index = window(replay, frame, plots.window_seconds, plots.style)
+        for key, chart in plots.charts.items():
+            data = chart_data(replay, chart, plots.extra, index, frame, plots.style)
+            ticks = data[1 + len(chart.lines) + EVENT_KINDS.index(kind)]
+            at = np.flatnonzero(np.isfinite(ticks))
+            assert at.size, f"no {kind} tick on the {key} plot"
+            assert np.all(ticks[at] == tick_heights(plots.style)[kind])
+            nearest = np.min(np.abs(data[0][at] - replay.time[frame]))
+            assert nearest <= 2 * replay.dt * max(1, len(index) // plots.style.max_points + 1)

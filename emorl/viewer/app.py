@@ -25,6 +25,7 @@ from emorl.experiments import records
 from emorl.experiments.records import RunFolderError
 from emorl.viewer.data import (
     EVENT_KINDS,
+    EVENT_LABELS,
     Replay,
     Target,
     Trial,
@@ -39,12 +40,6 @@ from emorl.viewer.plots import PlotPanel, readout
 from emorl.viewer.scene import CAMERA_MODES, ReplayScene, check_model
 from emorl.viewer.style import EMOTION_RGB, PlaybackStyle, PlotStyle, SceneStyle
 
-EVENT_LABELS = {
-    "decision": "decision",
-    "death": "death",
-    "collision": "collision",
-    "emotion": "emotion change",
-}
 STEP_OPTIONS = {"-1 s": -1.0, "-1": -1, "+1": 1, "+1 s": 1.0}
 """Step buttons: ints are control steps, floats are simulated seconds."""
 KEYS: dict[tuple[str, str | None], tuple[str, str]] = {
@@ -379,6 +374,8 @@ class ViewerApp:
         """Widgets that depend on which run is shown and how far it got."""
         replay = self.replay
         self._slider.max = max(1, replay.n - 1)
+        deaths = replay.events["death"][: self.style.playback.max_timeline_marks]
+        self._slider.marks = tuple((int(f), "") for f in deaths) or None
         self._follow.visible = replay.running
         self._follow.value = self.following
         where = (

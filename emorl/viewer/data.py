@@ -24,6 +24,13 @@ from emorl.world.khepera import lamp_count
 EVENT_KINDS = ("decision", "death", "collision", "emotion")
 """What the timeline can jump to: a learning decision, a death (deaths increments), a
 collision onset (bump) and a change of the dominant emotion."""
+EVENT_LABELS = {
+    "decision": "decision",
+    "death": "death",
+    "collision": "collision",
+    "emotion": "emotion change",
+}
+"""How the timeline names each kind of event."""
 
 TASK_NUMBERS = ("control_timestep", "odour_radius")
 """Config fields the replay needs: seconds per row and the odour disc's radius (m)."""

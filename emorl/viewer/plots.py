@@ -16,11 +16,12 @@ import numpy as np
 import viser
 import viser.uplot as uplot
 
-from emorl.viewer.data import Replay
+from emorl.viewer.data import EVENT_KINDS, EVENT_LABELS, Replay
 from emorl.viewer.style import (
     BEHAVIOUR_RGB,
     CHANNEL_RGB,
     EMOTION_RGB,
+    EVENT_RGB,
     FALLBACK_RGB,
     PlotStyle,
     Rgb,
@@ -69,6 +70,8 @@ PLOT_TABS = {
     "Energy & learning": ("energy", "reward", "q"),
 }
 """The plots by tab: three a tab, so that each tab's plots fit a 1000 px high window."""
+EVENT_SCALE = "events"
+"""The hidden 0..1 scale the event ticks sit on, one row per kind."""
 SYNC_KEY = "emorl-plots"
 """uPlot cursor-sync group: hovering one plot shows the same time on all."""
 
@@ -160,10 +163,36 @@ def window(replay: Replay, frame: int, seconds: float, style: PlotStyle) -> np.n
     return np.arange(start, stop, stride)
 
 
+def tick_heights(style: PlotStyle) -> dict[str, float]:
+    """Each event kind's row on the event scale."""
+    top, bottom = style.tick_rows
+    return dict(zip(EVENT_KINDS, np.linspace(top, bottom, len(EVENT_KINDS)), strict=True))
+
+
+def event_ticks(replay: Replay, x: np.ndarray, style: PlotStyle) -> list[np.ndarray]:
+    """Per event kind, its row height at the samples nearest its events in the window
+    (NaN elsewhere): ticks where deaths, collisions, emotion changes and decisions are."""
+    out = []
+    for kind, height in tick_heights(style).items():
+        ticks = np.full(len(x), np.nan)
+        times = replay.time[replay.events[kind]]
+        times = times[(times >= x[0]) & (times <= x[-1])]
+        if times.size:
+            ticks[np.clip(np.searchsorted(x, times), 0, len(x) - 1)] = height
+        out.append(ticks)
+    return out
+
+
 def chart_data(
-    replay: Replay, chart: Chart, extra: dict[str, np.ndarray], index: np.ndarray, frame: int
+    replay: Replay,
+    chart: Chart,
+    extra: dict[str, np.ndarray],
+    index: np.ndarray,
+    frame: int,
+    style: PlotStyle,
 ) -> tuple[np.ndarray, ...]:
-    """(x, *lines, now-line) for uPlot, with the now-line samples inserted in time order."""
+    """(x, *lines, *event ticks, now-line) for uPlot, the now-line samples inserted in
+    time order."""
     times = replay.time[index]
     now = float(replay.time[frame])
     at = int(np.searchsorted(times, now, side="right"))
@@ -177,6 +206,7 @@ def chart_data(
         values = column[index]
         current = float(column[frame])
         out.append(np.insert(values, at, [current] * CURSOR_SAMPLES))
+    out += event_ticks(replay, x, style)
     cursor = np.full(len(x), CURSOR_LOW)
     cursor[at + 1] = CURSOR_HIGH
     out.append(cursor)
@@ -193,6 +223,18 @@ def chart_series(chart: Chart, style: PlotStyle) -> tuple[uplot.Series, ...]:
             entry["width"] = style.line_width * CHOSEN_WIDTH_FACTOR
             entry["stroke"] = css(line.rgb, CHOSEN_ALPHA)
         series.append(entry)
+    for kind in EVENT_KINDS:
+        rgb = css(EVENT_RGB.get(kind, FALLBACK_RGB))
+        series.append(
+            uplot.Series(
+                label=EVENT_LABELS[kind],
+                stroke=rgb,
+                width=0,
+                scale=EVENT_SCALE,
+                auto=False,
+                points=uplot.Series_Points(show=True, size=style.tick_size, fill=rgb),
+            )
+        )
     series.append(
         uplot.Series(
             label="now",
@@ -212,6 +254,7 @@ def chart_scales(
     scales: dict[str, uplot.Scale] = {
         "x": uplot.Scale(time=False),
         CURSOR_SCALE: uplot.Scale(range=CURSOR_RANGE),
+        EVENT_SCALE: uplot.Scale(range=CURSOR_RANGE),
     }
     y_range = chart.y_range if chart.y_range is not None else y_range
     if y_range is not None:
@@ -228,7 +271,8 @@ def y_range(chart: Chart, data: tuple[np.ndarray, ...]) -> tuple[float, float] |
     own, when the data already span enough)."""
     if chart.y_range is not None or chart.min_span <= 0.0:
         return None
-    values = np.concatenate([np.ravel(d) for d in data[1:-1]])  # the lines, not x or now
+    lines = data[1 : 1 + len(chart.lines)]  # not x, the event ticks or the now-line
+    values = np.concatenate([np.ravel(d) for d in lines])
     values = values[np.isfinite(values)]
     if values.size == 0:
         return None
@@ -265,7 +309,7 @@ class PlotPanel:
             with place:
                 for key in keys:
                     chart = self.charts[key]
-                    data = chart_data(replay, chart, self.extra, index, 0)
+                    data = chart_data(replay, chart, self.extra, index, 0, self.style)
                     self.ranges[key] = y_range(chart, data)
                     self.handles[key] = server.gui.add_uplot(
                         data=data,
@@ -316,7 +360,7 @@ class PlotPanel:
             for key, chart in self.charts.items():
                 handle = self.handles[key]
                 if handle.visible:
-                    data = chart_data(replay, chart, self.extra, index, frame)
+                    data = chart_data(replay, chart, self.extra, index, frame, self.style)
                     wanted = y_range(chart, data)
                     if wanted != self.ranges.get(key):  # only when the window needs another
                         self.ranges[key] = wanted

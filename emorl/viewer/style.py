@@ -18,6 +18,14 @@ EMOTION_RGB: dict[str, Rgb] = {
 FALLBACK_RGB: Rgb = (120, 120, 120)
 """For a dominant state or behaviour that a future mind may add and this table lacks."""
 
+EVENT_RGB: dict[str, Rgb] = {
+    "death": (20, 20, 20),
+    "collision": (215, 90, 40),
+    "emotion": (150, 80, 200),
+    "decision": (120, 120, 120),
+}
+"""Colours of the event ticks on the plots, one per kind of EVENT_KINDS."""
+
 BEHAVIOUR_RGB: dict[str, Rgb] = {
     "avoid": (215, 90, 40),
     "seek": (40, 160, 90),
@@ -106,6 +114,11 @@ class PlotStyle:
     """Points per series sent per refresh at most: plots are subsampled beyond this."""
     height: int = 170
     """Plot height in pixels: three plots a tab fit a 1000 px high window."""
+    tick_size: float = 5.0
+    """Diameter of an event tick on the plots (px)."""
+    tick_rows: tuple[float, float] = (0.97, 0.75)
+    """Heights of the top and the bottom row of event ticks, on a 0..1 scale over the
+    plot: one row per kind, at the top, above the data."""
     min_span: float = 0.2
     """Least y range of a plot without a fixed one, so that a nearly flat series (a Q value
     that barely moves) gets several ticks instead of one."""
@@ -128,6 +141,9 @@ class PlotStyle:
 @dataclasses.dataclass(frozen=True)
 class PlaybackStyle:
     """Timing of playback, plots and live following."""
+
+    max_timeline_marks: int = 100
+    """Deaths marked on the timeline slider, at most (the plots tick every kind of event)."""
 
     render_hz: float = 30.0
     """Scene updates per second of wall time while playing."""
