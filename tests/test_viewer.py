@@ -715,3 +715,44 @@ def test_every_plot_ticks_the_events_in_its_window(app: ViewerApp):
             assert np.all(ticks[at] == tick_heights(plots.style)[kind])
             nearest = np.min(np.abs(data[0][at] - replay.time[frame]))
             assert nearest <= 2 * replay.dt * max(1, len(index) // plots.style.max_points + 1)
+
+
+def test_a_click_on_the_robot_or_a_lamp_inspects_it(app: ViewerApp, browser, tmp_path):
+    page = browser.new_page(viewport=VIEWPORT)
+    text = lambda: page.evaluate("document.body.innerText")  # noqa: E731
+    try:
+        page.goto(app.url)
+        _wait_for_scene(page)
+        _close_notifications(page)
+        app.set_camera("follow")  # the robot sits at the centre of the 3D view
+        time.sleep(SETTLE_S)
+        box = page.locator(SCENE_CANVAS).first.bounding_box()
+        centre = (box["x"] + box["width"] / 2, box["y"] + box["height"] / 2)
+        page.mouse.click(*centre)
+        assert _wait(lambda: app.inspected == ("robot", 0), timeout=10.0), app.inspected
+        assert _wait(lambda: "IR counts" in text() and "light counts" in text(), timeout=10.0)
+        page.screenshot(path=str(tmp_path / "inspect.png"))
+        page.mouse.click(*centre)  # again: closed
+        assert _wait(lambda: app.inspected is None and "IR counts" not in text(), timeout=10.0)
+        app.inspect("lamp", 1)
+        assert _wait(lambda: "lamp 1" in text() and "energy" in text(), timeout=10.0)
+    finally:
+        page.close()
+
+
+def test_go_to_a_time_typed_in_the_box(app: ViewerApp, browser):
+    page = browser.new_page(viewport=VIEWPORT)
+    try:
+        page.goto(app.url)
+        _wait_for_scene(page)
+        _close_notifications(page)
+        box = page.get_by_role("textbox", name="Go to t (s)")
+        box.fill("3.5")
+        box.press("Enter")
+        assert _wait(lambda: app.frame == round(3.5 / app.replay.dt), timeout=10.0), app.frame
+        app.go_to(1e6)  # outside the run: a notice, and the view stays
+        assert app.frame == round(3.5 / app.replay.dt)
+        text = lambda: page.evaluate("document.body.innerText")  # noqa: E731
+        assert _wait(lambda: "outside this run" in text(), timeout=10.0)
+    finally:
+        page.close()

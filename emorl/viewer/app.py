@@ -36,7 +36,7 @@ from emorl.viewer.data import (
 )
 from emorl.viewer.defaults import DEFAULT_HOST, DEFAULT_PORT, EXPORT_FPS, EXPORT_MAX_FRAMES
 from emorl.viewer.live import RunWatcher
-from emorl.viewer.plots import PlotPanel, readout
+from emorl.viewer.plots import PlotPanel, inspection, readout
 from emorl.viewer.scene import CAMERA_MODES, ReplayScene, check_model
 from emorl.viewer.style import EMOTION_RGB, PlaybackStyle, PlotStyle, SceneStyle
 
@@ -119,6 +119,8 @@ class ViewerApp:
         self.speed = self.style.playback.default_speed
         self.following = replay.running
         self.camera_mode = "arena"
+        self.inspected: tuple[str, int] | None = None
+        """What a click in the scene opened: ("robot", 0), ("lamp", i), or None."""
         self._lock = threading.RLock()
         self._stop = threading.Event()
         self._plots_dirty = True
@@ -129,6 +131,7 @@ class ViewerApp:
             self.server.scene.set_up_direction("+z")
             self.server.gui.configure_theme(control_width="large", show_share_button=False)
             self.scene = ReplayScene(self.server, replay, self.style.scene)
+            self._clickable()
             self._aim_camera()
             self._build_gui()
             self._show(self._start_frame(), user=False)
@@ -186,6 +189,20 @@ class ViewerApp:
             self._show(frame, user=True)
             return frame
 
+    def inspect(self, kind: str, index: int = 0) -> None:
+        """Show the clicked robot's or lamp's numbers beside the readout (again: close)."""
+        with self._lock:
+            what = (kind, index)
+            self.inspected = None if self.inspected == what else what
+            self._plots_dirty = True
+
+    def _clickable(self) -> None:
+        """A click on the robot or on a lamp inspects it (the scene is rebuilt per trial)."""
+        self.scene.mood.on_click(lambda _: self.inspect("robot"))
+        for i, meshes in enumerate(self.scene.lamp_meshes):
+            for mesh in meshes:
+                mesh.on_click(lambda _, i=i: self.inspect("lamp", i))
+
     def set_camera(self, mode: str) -> None:
         """Put every viewer's camera in a mode of CAMERA_MODES (again: a reset of the view);
         'follow' then rides with the robot as the timeline moves."""
@@ -228,6 +245,8 @@ class ViewerApp:
             self.trial, self.replay = trial, replay
             self.scene.remove()
             self.scene = ReplayScene(self.server, replay, self.style.scene)
+            self._clickable()
+            self.inspected = None
             self.plots.set_replay(replay)
             self.following = replay.running
             self._sync_run_widgets()
@@ -287,6 +306,11 @@ class ViewerApp:
                 "Step", min=0, max=max(1, self.replay.n - 1), step=1, initial_value=0
             )
             self._slider.on_update(self._on_slider)
+            self._goto = gui.add_number(
+                "Go to t (s)", initial_value=0.0, min=0.0, step=self.replay.dt,
+                hint="Simulated time to show (the nearest control step)",
+            )  # fmt: skip
+            self._goto.on_update(self._on_goto)
             self._step = gui.add_button_group("Nudge", list(STEP_OPTIONS))
             self._step.on_click(self._on_step)
             self._next = gui.add_button_group("Next", [EVENT_LABELS[k] for k in EVENT_KINDS])
@@ -302,6 +326,7 @@ class ViewerApp:
             )
             self._follow.on_update(self._on_follow)
         self._readout = gui.add_markdown("")
+        self._inspect = gui.add_markdown("")
         gui.add_html(colour_key())
         self._notice = gui.add_markdown("")
         for (key, modifier), (label, action) in KEYS.items():
@@ -391,6 +416,19 @@ class ViewerApp:
         if event.client is not None:  # the user dragged it; our own updates come as None
             self.set_frame(int(self._slider.value))
 
+    def _on_goto(self, event: viser.GuiEvent) -> None:
+        if event.client is not None:  # typed by the user
+            self.go_to(float(self._goto.value))
+
+    def go_to(self, seconds: float) -> None:
+        """Show the row nearest a simulated time; outside the run, say so and stay."""
+        with self._lock:
+            end = float(self.replay.time[-1])
+            if not 0.0 <= seconds <= end:
+                self._note(f"t = {seconds:g} s is outside this run (0 .. {end:g} s)")
+                return
+            self._show(self._frame_at(seconds), user=True)
+
     def _on_speed(self, _: viser.GuiEvent) -> None:
         self.speed = float(self._speed.value.rstrip("x"))
 
@@ -467,6 +505,7 @@ class ViewerApp:
     def _refresh_plots(self) -> None:
         self.plots.show(self.frame)
         self._readout.content = readout(self.replay, self.frame)
+        self._inspect.content = inspection(self.replay, self.frame, self.inspected)
         self._plots_dirty = False
 
     def _play_loop(self) -> None:

@@ -395,3 +395,24 @@ def readout(replay: Replay, frame: int) -> str:
             f"Q: {q or 'none (baseline controller)'}",
         ]
     )
+
+
+def inspection(replay: Replay, frame: int, what: tuple[str, int] | None) -> str:
+    """Markdown of what the user clicked in the scene, at the current frame: the robot's
+    per-sensor IR and light counts, or a lamp's state and energy."""
+    if what is None:
+        return ""
+    c = replay.columns
+    kind, index = what
+    if kind == "robot":
+        ir = " · ".join(f"{i}: {v:.0f}" for i, v in enumerate(replay.ir[frame]))
+        light = " · ".join(
+            f"{i}: {c[f'light_{i}'][frame]:.0f}" for i in range(len(replay.ir[frame]))
+        )
+        return f"**robot** (click again to close)\n\nIR counts: {ir}\n\nlight counts: {light}"
+    lit = bool(replay.lamp_lit[frame][index])
+    energy = float(c[f"lamp_energy_{index}"][frame])
+    window = float(replay.lamp_window[frame][index]) * replay.dt
+    releasing = f", releasing food for {window:.1f} s more" if window > 0 else ""
+    state = "lit" if lit else "dark (empty, refilling)"
+    return f"**lamp {index}** (click again to close)\n\n{state}, energy {energy:.3f}{releasing}"

@@ -357,6 +357,8 @@ class ReplayScene:
         """Each lamp twice, lit (model colours, glow) and dark, toggled by the recorded state."""
         style, model, scene = self.style, self.model, self.server.scene
         self.lamp_lit_nodes, self.lamp_dark_nodes, self.odour_nodes = [], [], []
+        self.lamp_meshes: list[tuple[viser.SceneNodeHandle, viser.SceneNodeHandle]] = []
+        """Per lamp, its lit and its dark mesh: what a click on the lamp lands on."""
         odour_radius = float(self.replay.config["task"]["odour_radius"])
         bodies = lamp_bodies(model, self.replay.lamp_lit.shape[1])
         geoms = visible_geoms(model, set(bodies))
@@ -369,7 +371,7 @@ class ReplayScene:
             )
             mesh = merge_geoms(model, geoms[body])
             lit = self._track(scene.add_frame(f"{path}/lit", show_axes=False))
-            self._track(scene.add_mesh_trimesh(f"{path}/lit/mesh", mesh))
+            lit_mesh = self._track(scene.add_mesh_trimesh(f"{path}/lit/mesh", mesh))
             radius = float(mesh.extents[:2].max()) / 2.0
             self._track(
                 scene.add_icosphere(
@@ -402,6 +404,7 @@ class ReplayScene:
             )
             self.lamp_lit_nodes.append(lit)
             self.lamp_dark_nodes.append(dark)
+            self.lamp_meshes.append((lit_mesh, dark))
             self.odour_nodes.append(odour)
 
     def _add_ir_rays(self) -> None:
