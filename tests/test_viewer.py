@@ -756,3 +756,35 @@ def test_go_to_a_time_typed_in_the_box(app: ViewerApp, browser):
         assert _wait(lambda: "outside this run" in text(), timeout=10.0)
     finally:
         page.close()
+
+
+def test_a_video_clip_renders_the_replay_from_and_to_a_time(run_folder: Path, tmp_path):
+    """MuJoCo's offscreen renderer (EGL) and ffmpeg: the clip has one frame per 1/30 s of
+    the asked span, the robot moves in it, and bad requests are one line."""
+    import imageio_ffmpeg
+
+    out = tmp_path / "clip.mp4"
+    result = subprocess.run(
+        [sys.executable, "-m", "emorl.cli", "view", str(run_folder), "--video", str(out),
+         "--video-from", "2", "--video-to", "4"],
+        capture_output=True, text=True, timeout=300,
+    )  # fmt: skip
+    assert result.returncode == 0, result.stderr
+    reader = imageio_ffmpeg.read_frames(str(out))
+    meta = next(reader)
+    width, height = meta["size"]
+    frames = [np.frombuffer(f, np.uint8).reshape(height, width, 3) for f in reader]
+    assert len(frames) == 60 and frames[0].std() > 10.0, "an empty or blank clip"
+    assert np.abs(frames[0].astype(float) - frames[-1]).mean() > 0.1, "nothing moved"
+    for args, message in (
+        (["--video", str(out)], "exists; pass --overwrite"),
+        (["--video", str(tmp_path / "clip.avi")], "name an .mp4 file"),
+        (["--video", str(tmp_path / "b.mp4"), "--video-from", "5", "--video-to", "1"],
+         "give 0 <= from < to"),
+    ):  # fmt: skip
+        bad = subprocess.run(
+            [sys.executable, "-m", "emorl.cli", "view", str(run_folder), *args],
+            capture_output=True, text=True, timeout=120,
+        )  # fmt: skip
+        assert bad.returncode == 1 and len(bad.stderr.strip().splitlines()) == 1, bad.stderr
+        assert message in bad.stderr

@@ -35,8 +35,14 @@ class ViewOptions:
     """The run is being written: wait for its first rows, then follow it live."""
     export: Path | None = None
     """Write a self-contained HTML replay to this file instead of serving."""
+    video: Path | None = None
+    """Render a clip of the replay to this .mp4 file (MuJoCo's offscreen renderer)."""
+    video_from: float = 0.0
+    """Simulated second the clip starts at."""
+    video_to: float | None = None
+    """Simulated second the clip ends at (default: the run's end)."""
     overwrite: bool = False
-    """Replace an existing --export file (without it, an existing file is refused)."""
+    """Replace an existing --export or --video file (without it, one is refused)."""
     export_fps: float = EXPORT_FPS
     """Frames per simulated second in the export."""
     export_max_frames: int = EXPORT_MAX_FRAMES
@@ -97,6 +103,14 @@ def view(options: ViewOptions) -> None:
             wait_for_rows(path, playback.follow_poll_seconds, playback.appear_timeout_seconds)
         from emorl.viewer.app import export_html, serve
 
+        if options.video is not None:
+            from emorl.viewer.video import render_clip
+
+            out = render_clip(
+                path, options.video, options.video_from, options.video_to, options.overwrite
+            )
+            print(f"{PROG}: wrote {out} ({out.stat().st_size / BYTES_PER_MB:.1f} MB)")
+            return
         if options.export is not None:
             out = export_html(
                 path,

@@ -113,6 +113,13 @@ def visible_geoms(model: mujoco.MjModel, bodies: set[int]) -> dict[int, list[int
     return out
 
 
+def arena_half_width(model: mujoco.MjModel) -> float:
+    """Half the floor's width (m): the scale the cameras are placed by."""
+    planes = np.flatnonzero(model.geom_type == mujoco.mjtGeom.mjGEOM_PLANE)
+    sizes = [float(model.geom_size[g][:2].max()) for g in planes]
+    return max(sizes) if sizes and max(sizes) > 0 else float(model.stat.extent)
+
+
 def lamp_bodies(model: mujoco.MjModel, count: int) -> list[int]:
     """Bodies lamp0 .. lamp{count-1}, each with something to draw."""
     bodies = [
@@ -215,9 +222,7 @@ class ReplayScene:
         return handle
 
     def _arena_half_width(self) -> float:
-        planes = np.flatnonzero(self.model.geom_type == mujoco.mjtGeom.mjGEOM_PLANE)
-        sizes = [float(self.model.geom_size[g][:2].max()) for g in planes]
-        return max(sizes) if sizes and max(sizes) > 0 else float(self.model.stat.extent)
+        return arena_half_width(self.model)
 
     def _add_static(self) -> None:
         """Floor planes, walls and other fixed geometry.
