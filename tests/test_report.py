@@ -157,3 +157,23 @@ def test_the_permutation_column_tests_the_same_hypothesis():
     same = rng.normal(0.0, 1.0, 12)
     assert stats.permutation_p(same, same + 0.01, "equivalent", margin=1.0) < 0.05
     assert stats.permutation_p(a, b, "not greater", margin=0.1) < 0.05
+
+
+def test_deaths_are_counted_with_their_exposure_over_the_judged_half(tmp_path):
+    import pyarrow.parquet as pq
+
+    from emorl.experiments.config import RunConfig, replace
+    from emorl.experiments.report import deaths_and_hours
+    from emorl.experiments.run import run
+
+    changes = {"quick": True, "quick_duration": 20.0, "curve_window": 5.0, "progress": False,
+               "figures": False, "out": str(tmp_path / "run"), "task.drain_idle": 0.5,
+               "task.drain_speed": 0.5}  # fmt: skip
+    folder = run(replace(RunConfig(), changes))
+    summary = json.loads((folder / "summary.json").read_text())
+    deaths = pq.read_table(folder / "rollout.parquet", columns=["time", "deaths"]).to_pydict()
+    late = [d for t, d in zip(deaths["time"], deaths["deaths"], strict=True) if t < 10.0]
+    expected = summary["deaths"] - late[-1]
+    count, hours = deaths_and_hours(summary, 0.5)
+    assert expected >= 2, "the starving robot should die in the judged half"
+    assert (count, hours) == (expected, pytest.approx(10.0 / 3600.0))

@@ -238,3 +238,17 @@ def test_bad_options_raise_one_line_value_errors():
     assert "confidence" in _one_line_error(lambda: mean_ci(good, confidence=95))
     assert "alpha" in _one_line_error(lambda: verdict(good, other, "less", alpha=0.0))
     assert "p_values" in _one_line_error(lambda: holm([0.2, math.nan]))
+
+
+def test_deaths_are_compared_as_rates_with_exposure():
+    """30 deaths in 10 h against 60 in 10 h: ratio 0.5 with an exact interval, and p from
+    scipy's Poisson means test; no deaths at all is no evidence, never p = 0."""
+    from emorl.experiments.stats import rate_ratio
+
+    r = rate_ratio(30, 10.0, 60, 10.0, alternative="less")
+    assert r.ratio == pytest.approx(0.5) and r.low < 0.5 < r.high < 0.8
+    assert r.p_value < 0.01
+    same = rate_ratio(0, 5.0, 0, 5.0, alternative="less")
+    assert same.p_value == 1.0 and same.low == 0.0 and same.high == math.inf
+    longer = rate_ratio(10, 20.0, 10, 10.0)
+    assert longer.ratio == pytest.approx(0.5), "exposure counts: the same deaths in twice the time"

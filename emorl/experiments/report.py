@@ -92,6 +92,20 @@ def settled(summary: dict[str, Any], metric: str, fraction: float) -> float:
     return float(summary[metric])
 
 
+def deaths_and_hours(summary: dict[str, Any], fraction: float) -> tuple[int, float]:
+    """Deaths counted over the last `fraction` of a run, and the hours they were counted in
+    (the exposure of a rate test): from the learning curve's windows."""
+    curve = summary.get("learning_curve") or []
+    keep = curve[int(len(curve) * (1.0 - fraction)) :]
+    if len(keep) < 1:  # a run shorter than one window: the whole run
+        hours = float(summary.get("simulated_seconds", 0.0)) / 3600.0
+        return int(summary.get("deaths", 0)), hours
+    starts = [0.0] + [w["time"] for w in curve[:-1]]
+    spans = [w["time"] - t for w, t in zip(curve, starts, strict=True)][-len(keep) :]
+    deaths = sum(w["deaths_per_hour"] * span / 3600.0 for w, span in zip(keep, spans, strict=True))
+    return int(round(deaths)), sum(spans) / 3600.0
+
+
 def collect(root: Path, cfg: ReportConfig) -> tuple[dict[str, dict[str, np.ndarray]], list]:
     """Per condition, per metric, the values over seeds; and the failed trials."""
     results = load_results(root)
@@ -106,8 +120,11 @@ def collect(root: Path, cfg: ReportConfig) -> tuple[dict[str, dict[str, np.ndarr
             if metric in item["summary"]:  # an older summary may lack a newer metric
                 per[metric].append(settled(item["summary"], metric, cfg.settled_fraction))
         per.setdefault("_summaries", []).append(item["summary"])
+        per.setdefault("_deaths", []).append(
+            deaths_and_hours(item["summary"], cfg.settled_fraction)
+        )
     arrays = {
-        c: {m: (np.asarray(v) if m != "_summaries" else v) for m, v in per.items()}
+        c: {m: (v if m.startswith("_") else np.asarray(v)) for m, v in per.items()}
         for c, per in values.items()
     }
     return arrays, failed
@@ -131,7 +148,7 @@ def judge(claim: Claim, data, cfg: ReportConfig) -> dict[str, str]:
     if a is None or b is None or len(a) < 2 or len(b) < 2:
         missing = [c for c, v in ((claim.a, a), (claim.b, b)) if v is None or len(v) < 2]
         row.update(a="n/a", b="n/a", difference="-", test="-", p="-", holm="-",
-                   permutation="-", verdict="inconclusive",
+                   permutation="-", rate="-", verdict="inconclusive",
                    why=f"fewer than 2 finished trials of {', '.join(missing)}")  # fmt: skip
         return row
     margin = getattr(cfg, claim.margin) if claim.margin else None
@@ -139,6 +156,13 @@ def judge(claim: Claim, data, cfg: ReportConfig) -> dict[str, str]:
     evidence = v.evidence[0]
     test = evidence.test + (f", margin {margin:g}" if margin is not None else "")
     diff = stats.difference_ci(a, b)
+    rate = "-"
+    if claim.metric == "deaths_per_hour":  # deaths also as a rate with exposure
+        (ka, ha), (kb, hb) = (np.sum(data[c]["_deaths"], axis=0) for c in (claim.a, claim.b))
+        side = claim.rule if claim.rule in ("less", "greater") else "two-sided"
+        if min(ha, hb) > 0.0:
+            rr = stats.rate_ratio(int(ka), float(ha), int(kb), float(hb), alternative=side)
+            rate = f"{rr.ratio:.3g} [{rr.low:.3g}, {rr.high:.3g}], p {rr.p_value:.3g}"
     row.update(
         a=_fmt_ci(a),
         b=_fmt_ci(b),
@@ -147,6 +171,7 @@ def judge(claim: Claim, data, cfg: ReportConfig) -> dict[str, str]:
         p=f"{evidence.p_value:.3g}",
         p_value=evidence.p_value,
         permutation=f"{stats.permutation_p(a, b, claim.rule, margin):.3g}",
+        rate=rate,
         holm="-",
         verdict=v.outcome,
         why=v.reason,
@@ -171,10 +196,10 @@ def correct_family(rows: list[dict[str, Any]], alpha: float) -> None:
 
 
 COLUMNS = ("claim", "compared", "metric", "a", "b", "difference", "test", "p", "holm",
-           "permutation", "verdict")  # fmt: skip
+           "permutation", "rate", "verdict")  # fmt: skip
 HEADERS = ("claim", "conditions (a vs b)", "metric", "a: mean [95 % CI]", "b: mean [95 % CI]",
            "a - b [95 % CI]", "test", "p", "p (Holm)", "p (permutation)",
-           "verdict")  # fmt: skip
+           "deaths rate ratio a/b [95 % CI], Poisson p", "verdict")  # fmt: skip
 
 
 def _md_table(rows: list[dict[str, str]], columns, headers) -> list[str]:

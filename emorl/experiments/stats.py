@@ -387,6 +387,55 @@ def holm(p_values: Sequence[float]) -> list[float]:
 # --- verdicts -----------------------------------------------------------------------------
 
 
+@dataclass(frozen=True)
+class RateRatio:
+    """Deaths (or any count) per unit of exposure in a against b: their ratio, its
+    interval and the test's p."""
+
+    ratio: float
+    low: float
+    high: float
+    p_value: float
+    count_a: int
+    count_b: int
+    exposure_a: float
+    exposure_b: float
+    alternative: str
+    confidence: float = CONFIDENCE
+
+
+def rate_ratio(
+    count_a: int, exposure_a: float, count_b: int, exposure_b: float,
+    alternative: Alternative = "two-sided", confidence: float = CONFIDENCE,
+) -> RateRatio:  # fmt: skip
+    """Poisson rates with exposure: a's count per exposure over b's, with the exact
+    conditional (binomial) interval of the ratio, and scipy's `poisson_means_test` for p
+    ("less": a's rate is lower). Counts pooled over the seeds of a condition, each seed's
+    exposure its judged window, so a trial with no death still counts its hours."""
+    _check_choice(alternative, "alternative", _ALTERNATIVES)
+    _check_level(confidence, "confidence")
+    if min(exposure_a, exposure_b) <= 0.0 or min(count_a, count_b) < 0:
+        raise ValueError("rate_ratio needs counts >= 0 and exposures > 0")
+    scale = exposure_b / exposure_a
+    total = count_a + count_b
+    if total == 0:
+        return RateRatio(math.nan, 0.0, math.inf, 1.0, 0, 0, exposure_a, exposure_b,
+                         alternative, confidence)  # fmt: skip
+    share = sps.binomtest(count_a, total).proportion_ci(confidence, method="exact")
+
+    def ratio(p: float) -> float:
+        return math.inf if p >= 1.0 else p / (1.0 - p) * scale
+
+    p_value = float(
+        sps.poisson_means_test(
+            count_a, exposure_a, count_b, exposure_b, alternative=alternative
+        ).pvalue
+    )
+    estimate = (count_a / exposure_a) / (count_b / exposure_b) if count_b else math.inf
+    return RateRatio(estimate, ratio(share.low), ratio(share.high), p_value, count_a,
+                     count_b, exposure_a, exposure_b, alternative, confidence)  # fmt: skip
+
+
 def permutation_p(a: Sample, b: Sample, claim: Claim, margin: float | None = None) -> float:
     """The p-value a permutation test gives the same hypothesis as :func:`verdict`'s test
     of ``claim``: a robustness check that assumes no normality (label exchange of the
