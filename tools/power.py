@@ -1,6 +1,8 @@
 """The power analysis behind the claims' protocol, from a pilot sweep.
 
-    python tools/power.py SWEEP_FOLDER [--fraction 0.25] [--power 0.8] [--alpha 0.05]
+    python tools/power.py SWEEP_FOLDER_OR_PILOT_JSON [--fraction 0.25] [--power 0.8]
+
+(`docs/results/data/pilot.json` holds the pilot's per-trial summaries.)
 
 For each primary metric it prints, per condition, the mean and the standard deviation
 between seeds over the last half of each trial. It then takes the references' gap
@@ -15,13 +17,14 @@ For TOST it is the lower bound 2 x (one side's power) - 1.
 from __future__ import annotations
 
 import argparse
+import json
 import math
 from pathlib import Path
 
 import numpy as np
 from scipy import stats as sps
 
-from emorl.experiments.report import ReportConfig, collect
+from emorl.experiments.report import ReportConfig, collect, settled
 
 PRIMARY = ("eaten_per_hour", "hungry_fraction", "deaths_per_hour")
 """The protocol's primary metrics: energy eaten, time hungry, and deaths (a rate)."""
@@ -53,7 +56,16 @@ def main() -> None:
     parser.add_argument("--power", type=float, default=0.8)
     parser.add_argument("--alpha", type=float, default=0.05)
     args = parser.parse_args()
-    data, failed = collect(args.sweep, ReportConfig())
+    if args.sweep.suffix == ".json":  # per-trial summaries, by condition and seed
+        trials = json.loads(args.sweep.read_text())["trials"]
+        fraction = ReportConfig().settled_fraction
+        data = {
+            c: {m: [settled(s, m, fraction) for s in by_seed.values()] for m in PRIMARY}
+            for c, by_seed in trials.items()
+        }
+        failed = []
+    else:
+        data, failed = collect(args.sweep, ReportConfig())
     if failed:
         print(f"{len(failed)} trials failed or are missing; they are left out")
     learners = [c for c in data if c not in REFERENCES]
