@@ -177,3 +177,38 @@ def test_deaths_are_counted_with_their_exposure_over_the_judged_half(tmp_path):
     count, hours = deaths_and_hours(summary, 0.5)
     assert expected >= 2, "the starving robot should die in the judged half"
     assert (count, hours) == (expected, pytest.approx(10.0 / 3600.0))
+
+
+def test_the_claims_preset_has_every_protocol_claims_conditions(tmp_path):
+    """Both learners' six claims and their supporting rows find their conditions in the
+    claims preset, and a tiny real sweep of it reports them, Holm within each learner."""
+    from emorl.experiments.presets import PRESETS
+    from emorl.experiments.report import PROTOCOL_CLAIMS, PROTOCOL_SUPPORT
+    from emorl.experiments.sweep import SweepConfig, sweep
+
+    conditions = set(PRESETS["claims"])
+    for claim in (*PROTOCOL_CLAIMS, *PROTOCOL_SUPPORT):
+        assert {claim.a, claim.b} <= conditions, claim
+    assert {c.family for c in PROTOCOL_CLAIMS} == {"paper", "timed"}
+    root = sweep(SweepConfig(out=str(tmp_path / "claims"), preset="claims", seeds=2,
+                             set=("duration=2", "record=false", "figures=false"),
+                             backend="serial", progress=False))  # fmt: skip
+    text = (root / "report.md").read_text()
+    assert text.count("[paper]") >= 6 and text.count("[timed]") >= 6
+    assert "p (Holm)" in text and "deaths rate ratio" in text
+
+
+def test_a_direct_switch_is_happiness_to_a_negative_emotion_or_back():
+    from emorl.experiments.summary import Tally
+
+    # NEUTRAL, happiness, sadness, fear, anger
+    np.testing.assert_array_equal(Tally._mood_sign(np.array([-1, 0, 1, 2, 3])), [0, 1, -1, -1, -1])
+
+
+def test_holm_takes_a_nan_p_as_never_significant():
+    from emorl.experiments.report import correct_family
+
+    rows = [{"p_value": float("nan"), "verdict": "inconclusive", "why": "constant"},
+            {"p_value": 0.01, "verdict": "reproduced", "why": "p = 0.01"}]  # fmt: skip
+    correct_family(rows, alpha=0.05)
+    assert [r["holm"] for r in rows] == ["1", "0.02"] and rows[1]["verdict"] == "reproduced"

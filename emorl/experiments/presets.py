@@ -73,6 +73,52 @@ PILOT: dict[str, dict[str, Any]] = {
 the two references (random selection, the hand-written arbiter) whose gap sets the
 margins (docs/experiments.md, "Protocol")."""
 
+CLAIMS_DURATION = 7200.0
+"""Simulated seconds per trial of the claims preset: two hours, judged on the last (the
+protocol in docs/experiments.md, chosen from the pilot's 4-hour curves)."""
+CLAIMS_CURVE_WINDOW = 300.0
+"""Learning-curve window of the claims preset: 24 points per trial."""
+LEARNERS: dict[str, dict[str, Any]] = {
+    "paper": PAPER["emotion"],
+    "timed": LEARNING["timed-discount"],
+}
+"""The two learners every claim is judged under: the paper's QCON (0.9 per decision) and
+the timed-discount learner (0.9 per 10 s, values starting high)."""
+INTERVALS = (1.0, 2.0, 4.0, 8.0)
+"""Seconds between decisions of the interval triggers claim 5 compares against."""
+MATCHED_INTERVAL = {"paper": 3.66, "timed": 2.74}
+"""Each learner's mean time between emotion-triggered decisions over the pilot's last
+half (982 and 1313 decisions an hour): the interval trigger that makes as many decisions."""
+
+
+def _claims() -> dict[str, dict[str, Any]]:
+    """Per learner, the conditions of the six claims; then the references."""
+    out: dict[str, dict[str, Any]] = {}
+    for learner, base in LEARNERS.items():
+        out[learner] = dict(base)
+        for name in ("sensation-reward", "raw-perception", "every-step", "actions",
+                     "no-hormones"):  # fmt: skip
+            out[f"{learner}-{name}"] = {**base, **PAPER[name]}
+        timed = {"mind.controller.trigger": "interval"}
+        for seconds in INTERVALS:
+            out[f"{learner}-interval-{seconds:g}s"] = {
+                **base,
+                **timed,
+                "mind.controller.interval": seconds,
+            }
+        out[f"{learner}-interval-matched"] = {
+            **base,
+            **timed,
+            "mind.controller.interval": MATCHED_INTERVAL[learner],
+        }
+    for name in ("random", "arbiter", "avoid-only", "seek-only", "wall-only"):
+        out[name] = PAPER[name]
+    return out
+
+
+CLAIMS = _claims()
+"""The claims preset: each claim's conditions under both learners, and the references."""
+
 PRESETS: dict[str, dict[str, dict[str, Any]]] = {
     "calibration": {name: PAPER[name] for name in CALIBRATION},
     "paper": {
@@ -80,6 +126,10 @@ PRESETS: dict[str, dict[str, dict[str, Any]]] = {
         for name, c in PAPER.items()
     },
     "learning": {name: {"duration": LEARNING_DURATION, **c} for name, c in LEARNING.items()},
+    "claims": {
+        name: {"duration": CLAIMS_DURATION, "curve_window": CLAIMS_CURVE_WINDOW, **c}
+        for name, c in CLAIMS.items()
+    },
     "pilot": {
         name: {"duration": PILOT_DURATION, "curve_window": PILOT_CURVE_WINDOW, **c}
         for name, c in PILOT.items()

@@ -22,6 +22,7 @@ from emorl.experiments import stats
 from emorl.experiments.figures import save
 from emorl.experiments.folders import FIGURES_DIR as FIGURES
 from emorl.experiments.folders import REPORT_HTML, REPORT_MD
+from emorl.experiments.presets import INTERVALS, LEARNERS
 from emorl.experiments.results import METRICS, load_results
 from emorl.mind.emotions import MOODS
 
@@ -30,10 +31,14 @@ from emorl.mind.emotions import MOODS
 class ReportConfig:
     """How the claims are judged (fixed before looking at the data)."""
 
-    deaths_margin: float = 1.0
+    deaths_margin: float = 1.15
     """Deaths per hour within which two conditions count as equivalent (TOST) or one as
-    no worse (non-inferiority): one death an hour is the smallest difference a user of
-    the robot would care about."""
+    no worse (non-inferiority): a quarter of the arbiter - random gap in the pilot
+    (4.58 an hour; docs/experiments.md, "Protocol")."""
+    eaten_margin: float = 2.31
+    """The same for energy eaten per hour: a quarter of that gap (9.26 an hour)."""
+    hungry_margin: float = 0.044
+    """The same for the fraction of time hungry: a quarter of that gap (0.177)."""
     alpha: float = stats.ALPHA
     """Significance level of every test."""
     settled_fraction: float = 0.5
@@ -50,6 +55,9 @@ class Claim:
     rule: stats.Claim
     margin: str = ""
     """Name of the ReportConfig margin this claim needs, if any."""
+    family: str = ""
+    """The learner whose family of claims this one belongs to (Holm's correction runs
+    within a family)."""
 
 
 CLAIMS = (
@@ -81,6 +89,52 @@ SUPPORTING = (
 )  # fmt: skip
 """Comparisons beside the claims. A claim or comparison is shown when the sweep has both of
 its conditions (failed trials count: they show as inconclusive)."""
+
+
+def protocol_claims(learner: str) -> tuple[Claim, ...]:
+    """The six claims under one learner of the claims preset, on the protocol's primary
+    metric (energy eaten per hour; deaths as a rate beside it), in one Holm family."""
+    L, eaten = learner, "eaten_per_hour"  # noqa: N806
+    return (
+        Claim(1, f"[{L}] Behaviour-based learning with emotion reward beats random selection",
+              L, "random", eaten, "greater", family=L),
+        Claim(2, f"[{L}] Action-level learning with emotion reward is no better than random",
+              f"{L}-actions", "random", eaten, "equivalent", "eaten_margin", family=L),
+        Claim(3, f"[{L}] A sensation reward also works with emotion-triggered transitions",
+              f"{L}-sensation-reward", "random", eaten, "greater", family=L),
+        Claim(4, f"[{L}] Hormone-distorted and raw perception do not differ",
+              L, f"{L}-raw-perception", eaten, "equivalent", "eaten_margin", family=L),
+        Claim(5, f"[{L}] Emotion-triggered transitions are at least as good as an interval"
+              " trigger making as many decisions",
+              L, f"{L}-interval-matched", eaten, "not less", "eaten_margin", family=L),
+        Claim(6, f"[{L}] Hormones stop direct jumps between happiness and negative emotions",
+              L, f"{L}-no-hormones", "direct_switches_per_hour", "less", family=L),
+    )  # fmt: skip
+
+
+def protocol_support(learner: str) -> tuple[Claim, ...]:
+    """Supporting rows of the claims preset under one learner."""
+    L = learner  # noqa: N806
+    rows = [
+        Claim(1, f"[{L}] ... and is hungry less of the time", L, "random", "hungry_fraction",
+              "less"),
+        Claim(1, f"[{L}] ... and dies less", L, "random", "deaths_per_hour", "less"),
+        Claim(2, f"[{L}] Every-step re-evaluation with emotion reward vs random",
+              f"{L}-every-step", "random", "eaten_per_hour", "equivalent", "eaten_margin"),
+        Claim(6, f"[{L}] Hormones make the dominant emotion change less",
+              L, f"{L}-no-hormones", "emotion_changes_per_hour", "less"),
+    ]  # fmt: skip
+    rows += [
+        Claim(5, f"[{L}] ... at least as good as a {s:g} s interval", L,
+              f"{L}-interval-{s:g}s", "eaten_per_hour", "not less", "eaten_margin")
+        for s in INTERVALS
+    ]  # fmt: skip
+    return tuple(rows)
+
+
+PROTOCOL_CLAIMS = tuple(c for learner in LEARNERS for c in protocol_claims(learner))
+"""The claims as the protocol judges them: every claim under both learners."""
+PROTOCOL_SUPPORT = tuple(c for learner in LEARNERS for c in protocol_support(learner))
 
 
 def settled(summary: dict[str, Any], metric: str, fraction: float) -> float:
@@ -184,7 +238,9 @@ def correct_family(rows: list[dict[str, Any]], alpha: float) -> None:
     its adjusted p, and a claim whose adjusted p is not below alpha is no longer reproduced
     but inconclusive, however small its own p."""
     judged = [r for r in rows if "p_value" in r]
-    adjusted = stats.holm([r["p_value"] for r in judged]) if judged else []
+    # A NaN p (constant, equal samples) is never significant: it enters as 1.
+    raw = [r["p_value"] if np.isfinite(r["p_value"]) else 1.0 for r in judged]
+    adjusted = stats.holm(raw) if judged else []
     for row, p in zip(judged, adjusted, strict=True):
         row["holm"] = f"{p:.3g}"
         if row["verdict"] == "reproduced" and not p < alpha:
@@ -283,9 +339,13 @@ def report(root: Path, out: Path | None = None, cfg: ReportConfig = ReportConfig
     out = Path(out) if out else root
     data, failed = collect(root, cfg)
     present = set(data) | {f["condition"] for f in failed}
-    rows = [judge(c, data, cfg) for c in CLAIMS if {c.a, c.b} <= present]
-    correct_family(rows, cfg.alpha)  # the claims are one family; supporting rows are not
-    support = [judge(c, data, cfg) for c in SUPPORTING if {c.a, c.b} <= present]
+    claims = [c for c in (*CLAIMS, *PROTOCOL_CLAIMS) if {c.a, c.b} <= present]
+    rows = [judge(c, data, cfg) for c in claims]
+    for family in dict.fromkeys(c.family for c in claims):  # Holm within each learner's
+        correct_family([r for r, c in zip(rows, claims, strict=True) if c.family == family],
+                       cfg.alpha)  # fmt: skip
+    support = [judge(c, data, cfg) for c in (*SUPPORTING, *PROTOCOL_SUPPORT)
+               if {c.a, c.b} <= present]  # fmt: skip
     names = figures(root, data, out / FIGURES) if data else []
 
     condition_rows = []

@@ -35,9 +35,10 @@ METRICS = {
     "eaten_per_hour": "energy eaten / h",
     "emotion_changes_per_hour": "emotion changes / h",
     "hungry_fraction": f"time hungry (energy < {HUNGRY_ENERGY:g})",
+    "direct_switches_per_hour": "happiness <-> negative switches / h",
 }
 """The numbers of summary.json the report compares, with their labels."""
-ADDED_METRICS = ("hungry_fraction",)
+ADDED_METRICS = ("hungry_fraction", "direct_switches_per_hour")
 """Metrics newer than some summaries: a summary written before one existed lacks it, and
 the report shows it as n/a for that trial instead of calling the trial broken."""
 SUMMARY_TABLES = {"learning_curve": list, "time_per_emotion": dict}

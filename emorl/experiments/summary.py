@@ -14,10 +14,13 @@ from typing import Any
 import numpy as np
 
 from emorl.mind.controller import MindStep
-from emorl.mind.emotions import MOODS
+from emorl.mind.emotions import MOODS, POSITIVE
 from emorl.world.task import Counters
 
 HOUR = 3600.0
+
+NEGATIVE = ~np.array(POSITIVE)
+"""Which of EMOTIONS are negative (sadness, fear, anger); the dominant state NEUTRAL is -1."""
 
 HUNGRY_ENERGY = 0.2
 """Energy below which a robot counts as hungry: the time spent so is a survival metric that,
@@ -38,6 +41,9 @@ class Tally:
         self.switches = np.zeros(n, dtype=np.int64)
         self.decisions = np.zeros(n, dtype=np.int64)
         self.mood_changes = np.zeros(n, dtype=np.int64)
+        self.direct_switches = np.zeros(n, dtype=np.int64)
+        """Dominant-emotion changes straight from happiness to a negative emotion or back,
+        with no neutral between: the jumps the paper says hormones prevent."""
         self._last_choice = np.full(n, -1)
         self._last_mood = np.full(n, -1)
         self.hungry_steps = np.zeros(n, dtype=np.int64)
@@ -62,6 +68,8 @@ class Tally:
         self._last_choice = m.choice.copy()
         if self.steps:
             self.mood_changes += m.dominant != self._last_mood
+            then, now = self._mood_sign(self._last_mood), self._mood_sign(m.dominant)
+            self.direct_switches += then * now < 0  # +1 positive, -1 negative, 0 neutral
         self._last_mood = m.dominant.copy()
         self._window_energy += energy
         self._window_reward += m.reward
@@ -69,12 +77,19 @@ class Tally:
         if self.steps % self.window_steps == 0:
             self._close_window(counters)
 
+    @staticmethod
+    def _mood_sign(dominant: np.ndarray) -> np.ndarray:
+        """+1 for a positive dominant emotion, -1 for a negative one, 0 for neutral."""
+        sign = np.where(NEGATIVE[np.maximum(dominant, 0)], -1, 1)
+        return np.where(dominant >= 0, sign, 0)
+
     def _counts(self) -> dict[str, np.ndarray]:
         """The running counts a window reports as rates, as they stand now."""
         return {
             "decisions_per_hour": self.decisions.copy(),
             "emotion_changes_per_hour": self.mood_changes.copy(),
             "switches_per_hour": self.switches.copy(),
+            "direct_switches_per_hour": self.direct_switches.copy(),
         }
 
     def _close_window(self, counters: Counters) -> None:
@@ -122,6 +137,7 @@ def summarize(tally: Tally, counters: Counters, run: int) -> dict[str, Any]:
         "switches_per_hour": int(tally.switches[run]) / hours,
         "decisions_per_hour": int(tally.decisions[run]) / hours,
         "emotion_changes_per_hour": int(tally.mood_changes[run]) / hours,
+        "direct_switches_per_hour": int(tally.direct_switches[run]) / hours,
         "mean_emotion_episode": seconds / (int(tally.mood_changes[run]) + 1),
         "mean_energy": float(tally.energy_sum[run] / steps),
         "hungry_fraction": float(tally.hungry_steps[run] / steps),

@@ -215,8 +215,8 @@ def plan(spec: SweepConfig) -> list[Trial]:
             " give fewer seeds or conditions"
         )
     for name, changes in grid.items():
-        both = sorted(set(changes) & set(fixed))
-        if both:
+        both = sorted(set(changes) & set(fixed)) if not spec.preset else []
+        if both:  # a grid axis and a --set of one field; a preset's own values yield to --set
             raise ValueError(
                 f"{both[0]} is both a condition's field and a --set; give it in one of them"
             )
