@@ -191,18 +191,42 @@ def test_the_claims_preset_has_every_protocol_claims_conditions(tmp_path):
         assert {claim.a, claim.b} <= conditions, claim
     assert {c.family for c in PROTOCOL_CLAIMS} == {"paper", "timed"}
     root = sweep(SweepConfig(out=str(tmp_path / "claims"), preset="claims", seeds=2,
-                             set=("duration=2", "record=false", "figures=false"),
+                             set=("duration=4", "figures=false"),
                              backend="serial", progress=False))  # fmt: skip
     text = (root / "report.md").read_text()
     assert text.count("[paper]") >= 6 and text.count("[timed]") >= 6
     assert "p (Holm)" in text and "deaths rate ratio" in text
+    assert "## Claim 6 on one trace" in text  # the learners' trials were recorded
+    for learner in ("paper", "timed"):
+        for label in ("happiness <-> negative switches", "dominant-emotion changes"):
+            assert f"| {learner} | 2 | {label} |" in text, (learner, label)
+
+
+def test_hormones_replayed_on_one_trace_change_only_the_feelings(tmp_path):
+    """The same recorded sensations felt twice: without hormones the feelings equal the
+    sensations, so the dominant emotion follows them alone."""
+    from emorl.experiments.config import RunConfig, replace
+    from emorl.experiments.inertia import changes_per_hour, replay_moods, trace_inertia
+    from emorl.experiments.run import run
+    from emorl.mind.emotions import EmotionConfig
+
+    folder = run(replace(RunConfig(), {"quick": True, "quick_duration": 30.0, "progress": False,
+                                       "figures": False, "out": str(tmp_path / "r")}))  # fmt: skip
+    numbers = trace_inertia(folder, fraction=1.0)
+    assert numbers["changes_without"] >= numbers["direct_without"] >= 0
+    assert set(numbers) == {"changes_with", "changes_without", "direct_with", "direct_without"}
+    steps = np.array([[0.0] * 8, [0.0, 1.0] + [0.0] * 6])  # calm, then a hard bump (pain)
+    moods = replay_moods(np.repeat(steps, 50, axis=0), EmotionConfig(), dt=0.02)
+    assert moods.shape == (100, 2)
+    total, direct = changes_per_hour(np.array([0, 0, 2, 2, 0, -1, 1]), dt=1.0)
+    assert (total, direct) == (4 * 3600 / 7, 2 * 3600 / 7)
 
 
 def test_a_direct_switch_is_happiness_to_a_negative_emotion_or_back():
-    from emorl.experiments.summary import Tally
+    from emorl.experiments.summary import mood_sign
 
     # NEUTRAL, happiness, sadness, fear, anger
-    np.testing.assert_array_equal(Tally._mood_sign(np.array([-1, 0, 1, 2, 3])), [0, 1, -1, -1, -1])
+    np.testing.assert_array_equal(mood_sign(np.array([-1, 0, 1, 2, 3])), [0, 1, -1, -1, -1])
 
 
 def test_holm_takes_a_nan_p_as_never_significant():

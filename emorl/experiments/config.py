@@ -85,6 +85,22 @@ def to_dict(config: Any) -> dict[str, Any]:
     return dataclasses.asdict(config)
 
 
+def from_dict(tree: dict[str, Any]) -> RunConfig:
+    """The RunConfig a run folder's config.json (`to_dict`) describes, every value checked."""
+
+    def flat(node: dict[str, Any], prefix: str) -> dict[str, Any]:
+        out: dict[str, Any] = {}
+        for key, value in node.items():
+            out.update(
+                flat(value, f"{prefix}{key}.")
+                if isinstance(value, dict)
+                else {f"{prefix}{key}": value}
+            )
+        return out
+
+    return replace(RunConfig(), flat(tree, ""))
+
+
 def field_paths(cls: type = RunConfig, prefix: str = "") -> dict[str, Any]:
     """Every settable leaf field by dotted path, with its type: 'mind.controller.reward'."""
     out = {}

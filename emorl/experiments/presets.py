@@ -113,6 +113,9 @@ def _claims() -> dict[str, dict[str, Any]]:
         }
     for name in ("random", "arbiter", "avoid-only", "seek-only", "wall-only"):
         out[name] = PAPER[name]
+    for name in out:  # only the learners' own trials keep a rollout: claim 6 replays them
+        if name not in LEARNERS:
+            out[name] = {"record": False, **out[name]}
     return out
 
 

@@ -17,13 +17,14 @@ from typing import Any
 
 import matplotlib.pyplot as plt
 import numpy as np
+from scipy import stats as sps
 
 from emorl.experiments import stats
 from emorl.experiments.figures import save
 from emorl.experiments.folders import FIGURES_DIR as FIGURES
-from emorl.experiments.folders import REPORT_HTML, REPORT_MD
+from emorl.experiments.folders import REPORT_HTML, REPORT_MD, ROLLOUT_FILE
 from emorl.experiments.presets import INTERVALS, LEARNERS
-from emorl.experiments.results import METRICS, load_results
+from emorl.experiments.results import METRICS, load_results, trial_folder
 from emorl.mind.emotions import MOODS
 
 
@@ -251,6 +252,49 @@ def correct_family(rows: list[dict[str, Any]], alpha: float) -> None:
             )
 
 
+TRACE_CONDITIONS = ("emotion", *LEARNERS)
+"""The learner conditions whose recorded trials claim 6 is replayed on."""
+TRACE_COLUMNS = ("condition", "n", "metric", "with", "without", "p", "verdict")
+TRACE_HEADERS = ("learner", "trials", "per simulated hour", "with hormones: mean [95 % CI]",
+                 "without", "p (Wilcoxon, paired, with < without)", "verdict")  # fmt: skip
+
+
+def trace_claim(root: Path, cfg: ReportConfig) -> list[dict[str, str]]:
+    """Claim 6 on one trace (`inertia`): each recorded trial of a learner condition felt
+    again with and without hormones; a paired one-sided Wilcoxon test per count."""
+    from emorl.experiments.inertia import trace_inertia
+
+    rows = []
+    results = [r for r in load_results(root) if "summary" in r]
+    for condition in TRACE_CONDITIONS:
+        recorded = [
+            trial_folder(root, r) for r in results if r["condition"] == condition
+            and (trial_folder(root, r) / ROLLOUT_FILE).is_file()
+        ]  # fmt: skip
+        if len(recorded) < 2:
+            continue
+        values = [trace_inertia(folder, cfg.settled_fraction) for folder in recorded]
+        for what, label in (("direct", "happiness <-> negative switches"),
+                            ("changes", "dominant-emotion changes")):  # fmt: skip
+            with_, without = (
+                np.array([v[f"{what}_{k}"] for v in values]) for k in ("with", "without")
+            )
+            if np.all(with_ == without):
+                p = 1.0  # the hormones changed nothing on any trace
+            else:
+                p = float(sps.wilcoxon(with_, without, alternative="less").pvalue)
+            if p < cfg.alpha:
+                verdict = "reproduced"
+            elif np.mean(with_) >= np.mean(without):
+                verdict = "not reproduced"  # the hormones did not lower it at all
+            else:
+                verdict = "inconclusive"
+            rows.append({"condition": condition, "n": str(len(values)), "metric": label,
+                         "with": _fmt_ci(with_), "without": _fmt_ci(without),
+                         "p": f"{p:.3g}", "verdict": verdict})  # fmt: skip
+    return rows
+
+
 COLUMNS = ("claim", "compared", "metric", "a", "b", "difference", "test", "p", "holm",
            "permutation", "rate", "verdict")  # fmt: skip
 HEADERS = ("claim", "conditions (a vs b)", "metric", "a: mean [95 % CI]", "b: mean [95 % CI]",
@@ -347,6 +391,7 @@ def report(root: Path, out: Path | None = None, cfg: ReportConfig = ReportConfig
     support = [judge(c, data, cfg) for c in (*SUPPORTING, *PROTOCOL_SUPPORT)
                if {c.a, c.b} <= present]  # fmt: skip
     names = figures(root, data, out / FIGURES) if data else []
+    traces = trace_claim(root, cfg)
 
     condition_rows = []
     for c, per in data.items():
@@ -371,6 +416,16 @@ def report(root: Path, out: Path | None = None, cfg: ReportConfig = ReportConfig
     else:
         md += ["This sweep has none of the conditions the paper's claims compare "
                "(`emorl sweep --preset paper` runs them); conditions only.", ""]  # fmt: skip
+    if traces:
+        md += [
+            "## Claim 6 on one trace",
+            "",
+            "Each recorded trial's sensations, over its "
+            "judged part, felt again with its own hormones and with none: the same "
+            "situations, so only the hormones differ (`emorl.experiments.inertia`).",
+            "",
+        ]
+        md += _md_table(traces, TRACE_COLUMNS, TRACE_HEADERS) + [""]
     md += ["## Conditions", ""] + _md_table(condition_rows, ccols, cheads) + [""]
     if failed:
         md += ["## Failed or missing trials", ""]
@@ -391,6 +446,9 @@ def report(root: Path, out: Path | None = None, cfg: ReportConfig = ReportConfig
         parts += ["</ul><h2>Supporting comparisons</h2>", _html_table(support, COLUMNS, HEADERS)]
     else:
         parts.append(f"<p>{html.escape(md[4])}</p>")
+    if traces:
+        parts += ["<h2>Claim 6 on one trace</h2>",
+                  _html_table(traces, TRACE_COLUMNS, TRACE_HEADERS)]  # fmt: skip
     parts += ["<h2>Conditions</h2>", _html_table(condition_rows, ccols, cheads)]
     if failed:
         parts.append("<h2>Failed or missing trials</h2><ul>")

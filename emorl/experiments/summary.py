@@ -27,6 +27,13 @@ HUNGRY_ENERGY = 0.2
 unlike mean energy, a death's refill does not flatter."""
 
 
+def mood_sign(dominant: np.ndarray) -> np.ndarray:
+    """+1 for a positive dominant emotion, -1 for a negative one, 0 for neutral: a direct
+    switch is a step where the sign flips between +1 and -1."""
+    sign = np.where(NEGATIVE[np.maximum(dominant, 0)], -1, 1)
+    return np.where(dominant >= 0, sign, 0)
+
+
 class Tally:
     """Running sums over B runs (one row each), and each run's learning curve."""
 
@@ -68,7 +75,7 @@ class Tally:
         self._last_choice = m.choice.copy()
         if self.steps:
             self.mood_changes += m.dominant != self._last_mood
-            then, now = self._mood_sign(self._last_mood), self._mood_sign(m.dominant)
+            then, now = mood_sign(self._last_mood), mood_sign(m.dominant)
             self.direct_switches += then * now < 0  # +1 positive, -1 negative, 0 neutral
         self._last_mood = m.dominant.copy()
         self._window_energy += energy
@@ -76,12 +83,6 @@ class Tally:
         self.steps += 1
         if self.steps % self.window_steps == 0:
             self._close_window(counters)
-
-    @staticmethod
-    def _mood_sign(dominant: np.ndarray) -> np.ndarray:
-        """+1 for a positive dominant emotion, -1 for a negative one, 0 for neutral."""
-        sign = np.where(NEGATIVE[np.maximum(dominant, 0)], -1, 1)
-        return np.where(dominant >= 0, sign, 0)
 
     def _counts(self) -> dict[str, np.ndarray]:
         """The running counts a window reports as rates, as they stand now."""
