@@ -236,3 +236,14 @@ def test_holm_takes_a_nan_p_as_never_significant():
             {"p_value": 0.01, "verdict": "reproduced", "why": "p = 0.01"}]  # fmt: skip
     correct_family(rows, alpha=0.05)
     assert [r["holm"] for r in rows] == ["1", "0.02"] and rows[1]["verdict"] == "reproduced"
+
+
+def test_the_sensitivity_study_runs_and_draws_each_metric_against_each_knob(tmp_path):
+    from emorl.experiments.sweep import SweepConfig, sweep
+
+    root = sweep(SweepConfig(out=str(tmp_path / "study"), preset="sensitivity", seeds=2,
+                             set=("duration=4", "figures=false"), backend="serial",
+                             progress=False))  # fmt: skip
+    figure = root / "figures" / "sensitivity.png"
+    assert figure.is_file() and figure.stat().st_size > 10_000
+    assert "sensitivity.png" in (root / "report.md").read_text()

@@ -6,6 +6,7 @@ prints, so the tests and the printed figures cannot disagree.
 
 from __future__ import annotations
 
+import dataclasses
 import shutil
 from pathlib import Path
 
@@ -465,3 +466,41 @@ def test_a_robot_whose_physics_blows_up_stops_alone():
     assert "blew up" in robots.failed[1] and "timestep" in robots.failed[1]
     np.testing.assert_array_equal(robots.rows[0], alone.rows[0])
     np.testing.assert_array_equal(robots.rows[2], alone.rows[0])
+
+
+@pytest.mark.parametrize("lamp_pain", [True, False])
+def test_touching_a_lamp_hurts_only_where_the_task_says(lamp_pain):
+    """The reward-and-survival study's knob: pushing into a lamp (no wall near) gives the
+    bumper's force to the mind, or, with lamp_pain off, none."""
+    env = make_environment(dataclasses.replace(CONFIG, lamp_pain=lamp_pain), 0)
+    env.reset()
+    _park(env.physics, 0, facing=True)
+    forces, touching_lamp = [], False
+    for _ in range(STEPS_PER_SECOND):
+        forces.append(env.step([3.0, 3.0]).observation["contact_force"][0])
+        touching = env.task.rules.layout.touching(env.physics.rows)[0]
+        touching_lamp |= bool(touching[env.task.rules.layout.lamp_obstacles].any())
+    assert touching_lamp, "the robot never reached the lamp: no test"
+    assert (max(forces) > 0.0) == lamp_pain, forces
+
+
+def test_a_death_reward_arrives_on_the_step_the_robot_dies(tmp_path):
+    import pyarrow.parquet as pq
+
+    from emorl.experiments.config import RunConfig, replace
+    from emorl.experiments.run import run
+
+    base = {"quick": True, "quick_duration": 6.0, "progress": False, "figures": False,
+            "task.drain_idle": 0.5, "task.drain_speed": 0.5,
+            "mind.controller.selection": "fixed"}  # fmt: skip
+    tables = []
+    for death_reward in (0.0, -1.0):
+        changes = {**base, "mind.controller.death_reward": death_reward,
+                   "out": str(tmp_path / f"r{death_reward}")}  # fmt: skip
+        folder = run(replace(RunConfig(), changes))
+        tables.append(pq.read_table(folder / "rollout.parquet", columns=["deaths", "reward"]))
+    deaths = np.asarray(tables[0].column("deaths"))
+    first = int(np.flatnonzero(np.diff(deaths) > 0)[0]) + 1  # the row after the death
+    rewards = [np.asarray(t.column("reward")) for t in tables]
+    np.testing.assert_array_equal(rewards[0][:first], rewards[1][:first])
+    assert rewards[1][first] == pytest.approx(rewards[0][first] - 1.0)

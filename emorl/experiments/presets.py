@@ -122,6 +122,57 @@ def _claims() -> dict[str, dict[str, Any]]:
 CLAIMS = _claims()
 """The claims preset: each claim's conditions under both learners, and the references."""
 
+SENSITIVITY_DURATION = 3600.0
+"""Simulated seconds per trial of the reward-and-survival study: one hour, half the
+protocol's length, so that the study fits about an hour on 2 cores at 10 seeds."""
+HUNGER_WEIGHTS = (0.5, 1.0, 2.0)
+"""Factors on the emotion table's hunger column (how much hunger drives each emotion)."""
+DEATH_REWARDS = (0.0, -0.5, -1.0)
+"""Rewards on the step of a death (0: none, the paper's setting)."""
+KNOBS = {
+    "hunger": ("hunger weight (x the table's)", HUNGER_WEIGHTS, 1.0),
+    "death": ("reward at death", DEATH_REWARDS, 0.0),
+    "lamp-pain": ("touching a lamp hurts (1) or not (0)", (1.0, 0.0), 1.0),
+}
+"""The study's knobs: (axis label, values, the default's value)."""
+
+
+def _knob(name: str, value: float) -> dict[str, Any]:
+    """The config fields one knob at one value sets."""
+    if name == "hunger":
+        from emorl.mind.emotions import EmotionConfig
+        from emorl.mind.sensations import SENSATIONS
+
+        column = SENSATIONS.index("hunger")
+        table = [list(row) for row in EmotionConfig().dependencies]
+        for row in table:
+            row[column] *= value
+        return {"mind.emotions.dependencies": table}
+    if name == "death":
+        return {"mind.controller.death_reward": value}
+    return {"task.lamp_pain": bool(value)}
+
+
+def knob_condition(learner: str, name: str, value: float) -> str:
+    """A condition's name in the study: the learner, and the knob at a value off its default."""
+    return learner if value == KNOBS[name][2] else f"{learner}-{name}={value:g}"
+
+
+def _sensitivity() -> dict[str, dict[str, Any]]:
+    out: dict[str, dict[str, Any]] = {"random": dict(PAPER["random"])}
+    for learner, base in LEARNERS.items():
+        for name, (_, values, default) in KNOBS.items():
+            for value in values:
+                out[knob_condition(learner, name, value)] = (
+                    dict(base) if value == default else {**base, **_knob(name, value)}
+                )
+    return out
+
+
+SENSITIVITY = _sensitivity()
+"""Claim 1 under each knob of the reward and of survival, for both learners, against
+random selection (which no reward moves)."""
+
 PRESETS: dict[str, dict[str, dict[str, Any]]] = {
     "calibration": {name: PAPER[name] for name in CALIBRATION},
     "paper": {
@@ -132,6 +183,10 @@ PRESETS: dict[str, dict[str, dict[str, Any]]] = {
     "claims": {
         name: {"duration": CLAIMS_DURATION, "curve_window": CLAIMS_CURVE_WINDOW, **c}
         for name, c in CLAIMS.items()
+    },
+    "sensitivity": {
+        name: {"duration": SENSITIVITY_DURATION, "record": False, **c}
+        for name, c in SENSITIVITY.items()
     },
     "pilot": {
         name: {"duration": PILOT_DURATION, "curve_window": PILOT_CURVE_WINDOW, **c}

@@ -23,7 +23,7 @@ from emorl.experiments import stats
 from emorl.experiments.figures import save
 from emorl.experiments.folders import FIGURES_DIR as FIGURES
 from emorl.experiments.folders import REPORT_HTML, REPORT_MD, ROLLOUT_FILE
-from emorl.experiments.presets import INTERVALS, LEARNERS
+from emorl.experiments.presets import INTERVALS, KNOBS, LEARNERS, SENSITIVITY, knob_condition
 from emorl.experiments.results import METRICS, load_results, trial_folder
 from emorl.mind.emotions import MOODS
 
@@ -374,7 +374,43 @@ def figures(root: Path, data, out: Path) -> list[str]:
     ax.set_title("time per dominant emotion")
     ax.legend(fontsize=7, loc="upper right")
     names.append(save(fig, out / "emotions.png").name)
+    if any(c in data for c in SENSITIVITY if c not in LEARNERS and c != "random"):
+        names.append(sensitivity_figure(data, out).name)
     return names
+
+
+SENSITIVITY_METRICS = ("eaten_per_hour", "deaths_per_hour", "hungry_fraction")
+"""What the reward-and-survival study plots against each knob."""
+
+
+def sensitivity_figure(data: dict[str, Any], out: Path) -> Path:
+    """Small multiples: each metric (columns) against each knob (rows), one line per
+    learner with 95 % intervals over seeds, random selection as a band."""
+    fig, axes = plt.subplots(len(KNOBS), len(SENSITIVITY_METRICS), figsize=(12, 9),
+                             squeeze=False)  # fmt: skip
+    for row, (name, (label, values, _)) in enumerate(KNOBS.items()):
+        for col, metric in enumerate(SENSITIVITY_METRICS):
+            ax = axes[row][col]
+            if "random" in data and len(data["random"].get(metric, [])) > 1:
+                ci = stats.mean_ci(data["random"][metric])
+                ax.axhspan(ci.low, ci.high, color="0.85", label="random (95 % CI)")
+            for learner in LEARNERS:
+                points = [(v, data[c][metric]) for v in values
+                          if (c := knob_condition(learner, name, v)) in data
+                          and len(data[c].get(metric, [])) > 1]  # fmt: skip
+                if not points:
+                    continue
+                cis = [stats.mean_ci(y) for _, y in points]
+                xs = [v for v, _ in points]
+                ax.errorbar(xs, [c.mean for c in cis],
+                            yerr=[[c.mean - c.low for c in cis], [c.high - c.mean for c in cis]],
+                            marker="o", capsize=3, label=learner)  # fmt: skip
+            ax.set_xlabel(label)
+            ax.set_ylabel(METRICS[metric])
+            if row == 0 and col == 0:
+                ax.legend(fontsize=7)
+    fig.suptitle("Claim 1 against the reward and survival knobs (mean, 95 % CI over seeds)")
+    return save(fig, out / "sensitivity.png")
 
 
 def report(root: Path, out: Path | None = None, cfg: ReportConfig = ReportConfig()) -> Path:

@@ -89,6 +89,10 @@ class ControllerConfig:
     """Sensation reward: hunger below this costs nothing."""
     arbiter_hunger: float = 0.3
     """Arbiter: seek light only when hunger is above this."""
+    death_reward: float = 0.0
+    """Reward added on the step the robot dies (negative: starving costs). 0, the default:
+    none, as in the paper, which never mentions death. A knob of the reward-and-survival
+    study."""
     arbiter_near: float = 0.25
     """Arbiter: avoid when the proximity sensation is above this (about 40 mm)."""
 
@@ -124,6 +128,8 @@ class ControllerConfig:
                 raise ValueError(
                     f"controller.{name} = {value!r}: must be in [0, 1], as sensations are"
                 )
+        if not np.isfinite(self.death_reward):
+            raise ValueError(f"controller.death_reward = {self.death_reward!r}: must be finite")
         if not self.actions:
             raise ValueError("controller.actions is empty: give at least one (left, right) pair")
 
@@ -247,7 +253,8 @@ class Mind:
         self.min_steps, self.max_steps = steps("min_duration"), steps("max_duration")
         self.interval_steps = steps("interval")
         for name in ("intensity_change", "reward_eating", "reward_pain", "reward_restlessness",
-                     "reward_hunger", "hunger_free", "arbiter_hunger", "arbiter_near"):  # fmt: skip
+                     "reward_hunger", "hunger_free", "arbiter_hunger", "arbiter_near",
+                     "death_reward"):  # fmt: skip
             setattr(self, name, per_robot(c, name))
         self.n = n
         self.reset()
@@ -311,6 +318,8 @@ class Mind:
         reward = state.reward
         if not self.emotion_reward.all():
             reward = xp.where(self.emotion_reward, reward, self.sensation_reward(sensations))
+        if self.death_reward.any():  # only then: adding 0 would still touch the bytes
+            reward = reward + self.death_reward * obs["died"]
         perceived = state.feelings
         if not self.feelings.all():
             perceived = xp.where(self.feelings[:, None], perceived, sensations)

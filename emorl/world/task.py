@@ -74,6 +74,11 @@ class TaskConfig:
     """Directions checked for clearance when drawing a random pose."""
     randomise: Randomisation = Randomisation()
     """Domain randomisation of the body, per trial and seeded (off by default)."""
+    lamp_pain: bool = True
+    """Whether touching a lamp hurts. The paper needs food bumped to release it and names
+    wall bumps as fear's cause. Off: the contact force felt while the chassis touches
+    lamps and no wall is not passed on (the bumper sums every contact, so a wall and a
+    lamp at once still hurt). A knob of the reward-and-survival study."""
 
     def __post_init__(self):
         for field in dataclasses.fields(self):
@@ -178,6 +183,7 @@ class Foraging:
         for name in ("drain_idle", "drain_speed", "eating_rate", "eating_threshold",
                      "lamp_capacity", "odour_radius", "spawn_clearance"):  # fmt: skip
             setattr(self, name, per_robot(configs, name))
+        self.lamp_pain = np.array([c.lamp_pain for c in configs])
         angles = np.linspace(0.0, 2.0 * np.pi, shared(configs, "spawn_rays"), endpoint=False)
         self._spawn_directions = np.stack([np.cos(angles), np.sin(angles), 0.0 * angles], 1)
         self.full_speed = arena.full_speed
@@ -212,7 +218,9 @@ class Foraging:
             self.spawn(world, robot)
         self._touching = self.layout.touching(world.rows)
         contributions = self._contributions(world)
-        self.observation = self._sense(world, contributions, xp.zeros(n, bool), xp.zeros(n))
+        self.observation = self._sense(
+            world, contributions, xp.zeros(n, bool), xp.zeros(n), xp.zeros(n, bool)
+        )
         """(B, ...) what each robot perceives now (the latest step's observations)."""
         return self.observation
 
@@ -269,7 +277,7 @@ class Foraging:
         if changed:  # a robot moved or a lamp went dark or relit: the light changed
             contributions = self._contributions(world)
         self.observation = self._sense(
-            world, contributions, xp.any(onsets, axis=1), eaten / self.dt
+            world, contributions, xp.any(onsets, axis=1), eaten / self.dt, dead
         )
         return self.observation
 
@@ -355,7 +363,21 @@ class Foraging:
         step = xp.stack([xp.cos(heading) * forward, xp.sin(heading) * forward, turn], axis=1)
         self.odometry = self.odometry + step * self.dt
 
-    def _sense(self, world: World, contributions: Any, bump: Any, eating: Any) -> dict[str, Any]:
+    def _contact_force(self, rows: Any) -> Any:
+        """(B,) the bumper's force, less what touching only lamps gives where it must not
+        hurt (`TaskConfig.lamp_pain`)."""
+        xp, force = self.xp, self.layout.bumper_force(rows)
+        if self.lamp_pain.all():
+            return force
+        lamps = xp.take(self._touching, self.layout.lamp_obstacles, axis=1)
+        lamp_only = xp.any(lamps, axis=1) & (
+            xp.sum(self._touching, axis=1) == xp.sum(lamps, axis=1)
+        )
+        return xp.where(~xp.asarray(self.lamp_pain) & lamp_only, 0.0, force)
+
+    def _sense(
+        self, world: World, contributions: Any, bump: Any, eating: Any, died: Any
+    ) -> dict[str, Any]:
         """Everything each robot can perceive after a step: (B, ...) arrays."""
         xp, food, layout, rows = self.xp, self.food, self.layout, world.rows
         signal = xp.sum(contributions, axis=1)
@@ -378,7 +400,8 @@ class Foraging:
             "eating": eating,
             "odour": odour,
             "bump": xp.astype(bump, xp.float64),
-            "contact_force": layout.bumper_force(rows),
+            "contact_force": self._contact_force(rows),
+            "died": xp.astype(died, xp.float64),
             "lamps_lit": xp.astype(xp.asarray(world.lit), xp.float64),
             "odometry": self.odometry,
         }
