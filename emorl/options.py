@@ -159,9 +159,11 @@ def one_line(panel: str, kind: Any = None) -> str:
     if choice:
         value, option, allowed = choice.groups()
         message = f"{option} {value!r}: choose one of {allowed.replace(chr(39), '')}"
+    typed = message.split("unknown option --", 1)[-1] if "unknown option --" in message else ""
     for section in sections[1:]:
         if section and section[0].startswith("Perhaps you meant"):
             options = [line.split()[0] for line in section[1:] if line.startswith("--")]
+            options.sort(key=lambda o: o.rsplit(".", 1)[-1].lstrip("-") != typed)  # exact first
             if options:
                 message += f"; did you mean {' or '.join(options[:3])}?"
     return message

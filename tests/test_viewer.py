@@ -780,7 +780,7 @@ def test_a_video_clip_renders_the_replay_from_and_to_a_time(run_folder: Path, tm
         (["--video", str(out)], "exists; pass --overwrite"),
         (["--video", str(tmp_path / "clip.avi")], "name an .mp4 file"),
         (["--video", str(tmp_path / "b.mp4"), "--video-from", "5", "--video-to", "1"],
-         "give 0 <= from < to"),
+         "give simulated seconds after --video-from"),
     ):  # fmt: skip
         bad = subprocess.run(
             [sys.executable, "-m", "emorl.cli", "view", str(run_folder), *args],

@@ -421,7 +421,7 @@ class ViewerApp:
             self.go_to(float(self._goto.value))
 
     def go_to(self, seconds: float) -> None:
-        """Show the row nearest a simulated time; outside the run, say so and stay."""
+        """Show the first row at or after a simulated time; outside the run, say so and stay."""
         with self._lock:
             end = float(self.replay.time[-1])
             if not 0.0 <= seconds <= end:
@@ -476,7 +476,7 @@ class ViewerApp:
     # ------------------------------------------------------------------ showing
 
     def _frame_at(self, seconds: float) -> int:
-        """The row nearest a simulated time (the last row if the run is shorter)."""
+        """The first row at or after a simulated time (the last row if the run is shorter)."""
         return int(np.clip(np.searchsorted(self.replay.time, seconds), 0, self.replay.n - 1))
 
     def _start_frame(self) -> int:

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 import errno
+import math
 import os
 import socket
 import sys
@@ -53,6 +54,14 @@ class ViewOptions:
     def __post_init__(self):
         if self.port is not None and not 0 <= self.port <= MAX_PORT:
             raise ValueError(f"port = {self.port}: give a port 1 .. {MAX_PORT} (0: any free one)")
+        if not (math.isfinite(self.video_from) and self.video_from >= 0.0):
+            raise ValueError(f"video_from = {self.video_from}: give simulated seconds >= 0")
+        if self.video_to is not None and not (
+            math.isfinite(self.video_to) and self.video_to > self.video_from
+        ):
+            raise ValueError(
+                f"video_to = {self.video_to}: give simulated seconds after --video-from"
+            )
         if not self.export_fps > 0:
             raise ValueError(f"export_fps = {self.export_fps}: must be > 0 frames per second")
         if self.export_max_frames < 2:
