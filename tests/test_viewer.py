@@ -3,6 +3,7 @@ a real browser (Playwright + Debian's chromium) on the served page and on an exp
 
 from __future__ import annotations
 
+import contextlib
 import io
 import json
 import os
@@ -208,6 +209,19 @@ def _plots_fit(page) -> None:
     assert len(boxes) >= 3, boxes
     assert max(bottom for _, bottom in boxes) <= VIEWPORT["height"], boxes
     assert page.locator(".uplot .u-legend.u-live").count() >= 3, "the legends do not hover"
+
+
+@contextlib.contextmanager
+def _viewer_page(browser, app: ViewerApp):
+    """A chromium page on the app: the 3D scene loaded, software-WebGL toasts closed."""
+    page = browser.new_page(viewport=VIEWPORT)
+    try:
+        page.goto(app.url)
+        _wait_for_scene(page)
+        _close_notifications(page)
+        yield page
+    finally:
+        page.close()
 
 
 def _canvas_spread(page, png: bytes) -> float:
@@ -555,12 +569,8 @@ def test_a_bad_host_or_port_is_one_line_and_never_hangs(run_folder: Path, args, 
 def test_a_notice_answers_the_last_move_only(app: ViewerApp, browser):
     """'No next death' goes away with the next move of the timeline and on a reload; the
     jump rows carry no half-sentence tooltip."""
-    page = browser.new_page(viewport=VIEWPORT)
-    text = lambda: page.evaluate("document.body.innerText")  # noqa: E731
-    try:
-        page.goto(app.url)
-        _wait_for_scene(page)
-        _close_notifications(page)
+    with _viewer_page(browser, app) as page:
+        text = lambda: page.evaluate("document.body.innerText")  # noqa: E731
         app.set_frame(app.replay.n - 1)
         page.get_by_role("button", name="decision").first.click()  # Next: none after the end
         assert _wait(lambda: "no next decision" in text(), timeout=10.0), text()
@@ -572,17 +582,12 @@ def test_a_notice_answers_the_last_move_only(app: ViewerApp, browser):
         _wait_for_scene(page)
         assert _wait(lambda: "no next decision" not in text(), timeout=10.0), "survived reload"
         assert "Jump back to the last" not in page.content()
-    finally:
-        page.close()
 
 
 def test_the_step_box_holds_a_default_runs_six_digit_steps(app: ViewerApp, browser):
     """A default run has 180,000 steps; the slider's number box must show 179999 whole
     (it showed 149999 as '.49999'). Measured with the box's own font in chromium."""
-    page = browser.new_page(viewport=VIEWPORT)
-    try:
-        page.goto(app.url)
-        _wait_for_scene(page)
+    with _viewer_page(browser, app) as page:
         room = page.evaluate(
             """() => [...document.querySelectorAll('.mantine-NumberInput-input')]
                 .filter(i => i.getBoundingClientRect().width > 0).map(i => {
@@ -594,19 +599,13 @@ def test_the_step_box_holds_a_default_runs_six_digit_steps(app: ViewerApp, brows
                   return inner - c.measureText('179999').width; })"""
         )
         assert room and min(room) >= 0, f"a number box is too narrow by {-min(room):.1f} px"
-    finally:
-        page.close()
 
 
 def test_the_keyboard_plays_steps_and_jumps(app: ViewerApp, browser, tmp_path):
     """Space plays and pauses, J and L step, shift+J and L move a second, N jumps to the
     next event and shift+N back, 1 to the next decision: pressed in chromium, and the 3D
     view stays where it was (viser's camera keys are left alone)."""
-    page = browser.new_page(viewport=VIEWPORT)
-    try:
-        page.goto(app.url)
-        _wait_for_scene(page)
-        _close_notifications(page)
+    with _viewer_page(browser, app) as page:
         page.mouse.click(VIEWPORT["width"] // 2, VIEWPORT["height"] // 2)  # focus the 3D view
         app.set_frame(100)
         time.sleep(SETTLE_S)
@@ -637,16 +636,10 @@ def test_the_keyboard_plays_steps_and_jumps(app: ViewerApp, browser, tmp_path):
         page.keyboard.press("Space")
         assert _wait(lambda: not app.playing, timeout=10.0), "space did not pause"
         page.screenshot(path=str(tmp_path / "keys.png"))
-    finally:
-        page.close()
 
 
 def test_the_camera_follows_the_robot_looks_down_and_resets(app: ViewerApp, browser, tmp_path):
-    page = browser.new_page(viewport=VIEWPORT)
-    try:
-        page.goto(app.url)
-        _wait_for_scene(page)
-        _close_notifications(page)
+    with _viewer_page(browser, app) as page:
         assert _wait(lambda: len(app.server.get_clients()) == 1, timeout=10.0)
         (client,) = app.server.get_clients().values()
         app.set_frame(app.replay.n // 2)
@@ -670,8 +663,6 @@ def test_the_camera_follows_the_robot_looks_down_and_resets(app: ViewerApp, brow
         app.set_camera("arena")  # the reset
         position, look_at = app.scene.initial_camera()
         assert _wait(lambda: np.allclose(client.camera.position, position), timeout=10.0)
-    finally:
-        page.close()
 
 
 def test_the_body_wears_the_dominant_emotion_with_a_key(app: ViewerApp, browser):
@@ -718,12 +709,8 @@ def test_every_plot_ticks_the_events_in_its_window(app: ViewerApp):
 
 
 def test_a_click_on_the_robot_or_a_lamp_inspects_it(app: ViewerApp, browser, tmp_path):
-    page = browser.new_page(viewport=VIEWPORT)
-    text = lambda: page.evaluate("document.body.innerText")  # noqa: E731
-    try:
-        page.goto(app.url)
-        _wait_for_scene(page)
-        _close_notifications(page)
+    with _viewer_page(browser, app) as page:
+        text = lambda: page.evaluate("document.body.innerText")  # noqa: E731
         app.set_camera("follow")  # the robot sits at the centre of the 3D view
         time.sleep(SETTLE_S)
         box = page.locator(SCENE_CANVAS).first.bounding_box()
@@ -736,16 +723,10 @@ def test_a_click_on_the_robot_or_a_lamp_inspects_it(app: ViewerApp, browser, tmp
         assert _wait(lambda: app.inspected is None and "IR counts" not in text(), timeout=10.0)
         app.inspect("lamp", 1)
         assert _wait(lambda: "lamp 1" in text() and "energy" in text(), timeout=10.0)
-    finally:
-        page.close()
 
 
 def test_go_to_a_time_typed_in_the_box(app: ViewerApp, browser):
-    page = browser.new_page(viewport=VIEWPORT)
-    try:
-        page.goto(app.url)
-        _wait_for_scene(page)
-        _close_notifications(page)
+    with _viewer_page(browser, app) as page:
         box = page.get_by_role("textbox", name="Go to t (s)")
         box.fill("3.5")
         box.press("Enter")
@@ -754,8 +735,6 @@ def test_go_to_a_time_typed_in_the_box(app: ViewerApp, browser):
         assert app.frame == round(3.5 / app.replay.dt)
         text = lambda: page.evaluate("document.body.innerText")  # noqa: E731
         assert _wait(lambda: "outside this run" in text(), timeout=10.0)
-    finally:
-        page.close()
 
 
 def test_a_video_clip_renders_the_replay_from_and_to_a_time(run_folder: Path, tmp_path):
