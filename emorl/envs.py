@@ -48,6 +48,10 @@ Level = Literal["actions", "behaviours"]
 RewardName = Literal["emotion", "sensation", "energy", "task"]
 ObservationName = Literal["feelings", "sensations", "emotions", "readings"]
 
+CLOCK_TOLERANCE = 1e-9
+"""Seconds by which an episode's clock, a sum of 20 ms steps, may fall short of the time
+limit and still have reached it (float sums of 0.02 are not exact)."""
+
 READINGS = ("ir", "light", "wheel_speeds", "energy", "eating", "odour", "bump",
             "contact_force", "lamps_lit", "odometry")  # fmt: skip
 """The raw readings in a 'readings' observation, in order (what the robot senses)."""
@@ -173,11 +177,15 @@ class _Episodes:
         self.elapsed = 0.0
         self.over = True
 
+    def out_of_time(self) -> bool:
+        """Whether the clock has reached the time limit (never, without one)."""
+        limit = self.config.time_limit
+        return limit > 0.0 and self.elapsed >= limit - CLOCK_TOLERANCE
+
     def end(self, died: bool) -> tuple[bool, bool]:
         """(terminated, truncated) after a step that brought the clock to `elapsed`."""
         terminated = died and not self.config.continual
-        limit = self.config.time_limit
-        truncated = not terminated and limit > 0.0 and self.elapsed >= limit - 1e-9
+        truncated = not terminated and self.out_of_time()
         self.over = terminated or truncated
         return terminated, truncated
 
@@ -276,7 +284,7 @@ class BehaviourEnvironment(_Environment):
         felt_reward = self.config.reward in ("emotion", "sensation")
         mind.begin(np.ones(1, bool), chosen, core.felt)  # as the built-in learner starts one
         rewards = [self._felt_reward(core.felt)] if felt_reward else []
-        limit, steps = self.config.time_limit, 0
+        steps = 0
         while True:
             reward, dead = core.step(mind.command(chosen, core.obs))
             steps += 1
@@ -285,7 +293,7 @@ class BehaviourEnvironment(_Environment):
                 rewards.append(float(reward[0]))
             died = bool(dead[0])
             felt = core.felt
-            if died or (limit > 0.0 and self.episode.elapsed >= limit - 1e-9):
+            if died or self.episode.out_of_time():
                 break
             if mind.triggered(felt.state.dominant, felt.state.dominant_intensity)[0]:
                 break  # this step's feeling belongs to the next behaviour, as in the mind
