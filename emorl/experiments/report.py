@@ -25,6 +25,7 @@ from emorl.experiments.folders import FIGURES_DIR as FIGURES
 from emorl.experiments.folders import REPORT_HTML, REPORT_MD, ROLLOUT_FILE
 from emorl.experiments.presets import INTERVALS, KNOBS, LEARNERS, SENSITIVITY, knob_condition
 from emorl.experiments.results import METRICS, load_results, trial_folder
+from emorl.experiments.summary import HOUR
 from emorl.mind.emotions import MOODS
 
 
@@ -153,12 +154,12 @@ def deaths_and_hours(summary: dict[str, Any], fraction: float) -> tuple[int, flo
     curve = summary.get("learning_curve") or []
     keep = curve[int(len(curve) * (1.0 - fraction)) :]
     if len(keep) < 1:  # a run shorter than one window: the whole run
-        hours = float(summary.get("simulated_seconds", 0.0)) / 3600.0
+        hours = float(summary.get("simulated_seconds", 0.0)) / HOUR
         return int(summary.get("deaths", 0)), hours
     starts = [0.0] + [w["time"] for w in curve[:-1]]
     spans = [w["time"] - t for w, t in zip(curve, starts, strict=True)][-len(keep) :]
-    deaths = sum(w["deaths_per_hour"] * span / 3600.0 for w, span in zip(keep, spans, strict=True))
-    return int(round(deaths)), sum(spans) / 3600.0
+    deaths = sum(w["deaths_per_hour"] * span / HOUR for w, span in zip(keep, spans, strict=True))
+    return int(round(deaths)), sum(spans) / HOUR
 
 
 def collect(root: Path, cfg: ReportConfig) -> tuple[dict[str, dict[str, np.ndarray]], list]:

@@ -37,6 +37,9 @@ class VideoStyle:
     second (real time)."""
     quality: int = 7
     """ffmpeg's quality, 0 (worst) to 10 (best)."""
+    azimuth_deg: float = 90.0
+    """Camera azimuth (MuJoCo's convention): 90 looks north, from the south, as the viewer
+    opens; its elevation and distance are the viewer's (`SceneStyle`)."""
 
 
 def check_clip(path: Path, out: Path, start: float, stop: float | None, overwrite: bool) -> None:
@@ -114,7 +117,7 @@ def _render(path: Path, out: Path, start: float, stop: float | None, style: Vide
     camera.lookat[:] = 0.0
     camera.distance = scene.camera_distance * arena_half_width(model)
     camera.elevation = -scene.camera_elevation_deg
-    camera.azimuth = 90.0  # from the south, as the viewer opens
+    camera.azimuth = style.azimuth_deg
     option = mujoco.MjvOption()
     option.flags[mujoco.mjtVisFlag.mjVIS_RANGEFINDER] = False  # 40 IR rays would hide the robot
     times = np.arange(start, stop, 1.0 / style.fps)
