@@ -26,12 +26,20 @@ from emorl.mind.sensations import SENSATIONS
 def replay_moods(sensations: np.ndarray, config: Any, dt: float) -> np.ndarray:
     """(T, 2) the dominant emotion at each step of a (T, 8) sensation trace, felt with the
     config's hormones (column 0) and with none (column 1)."""
-    without = dataclasses.replace(config, hormone_gain=0.0)
-    model = EmotionModel([config, without], dt)
-    dominant = np.empty((len(sensations), 2), dtype=np.int64)
-    for t, row in enumerate(sensations):
-        dominant[t] = model.step(np.repeat(row[None], 2, axis=0)).dominant
-    return dominant
+    return replay_many(sensations[None], [config], dt)[0]
+
+
+def replay_many(sensations: np.ndarray, configs: list[Any], dt: float) -> np.ndarray:
+    """(K, T, 2) the same for K traces of one length at once: the emotion model steps
+    all 2K robots together, so K trials cost about what one does."""
+    k = len(configs)
+    withouts = [dataclasses.replace(c, hormone_gain=0.0) for c in configs]
+    model = EmotionModel([*configs, *withouts], dt)
+    dominant = np.empty((sensations.shape[1], 2 * k), dtype=np.int64)
+    for t in range(sensations.shape[1]):
+        row = sensations[:, t]
+        dominant[t] = model.step(np.concatenate([row, row])).dominant
+    return np.stack([dominant[:, :k], dominant[:, k:]], axis=-1).transpose(1, 0, 2)
 
 
 def changes_per_hour(dominant: np.ndarray, dt: float) -> tuple[float, float]:
@@ -46,18 +54,33 @@ def changes_per_hour(dominant: np.ndarray, dt: float) -> tuple[float, float]:
 
 def trace_inertia(folder: Path, fraction: float = 0.5) -> dict[str, float]:
     """Claim 6's four numbers for one recorded run, over its last `fraction`."""
-    config = from_dict(records.read_json(folder / folders.CONFIG_FILE))
+    return traces_inertia([folder], fraction)[0]
+
+
+def traces_inertia(run_folders: list[Path], fraction: float = 0.5) -> list[dict[str, float]]:
+    """Claim 6's four numbers for each recorded run, over its last `fraction`; runs of one
+    length and control step are replayed together."""
     names = [f"sensation_{s}" for s in SENSATIONS]
-    table = records.read_columns(folder, names)
-    sensations = np.stack([table.column(n).to_numpy() for n in names], axis=1)
-    sensations = sensations[int(len(sensations) * (1.0 - fraction)) :]
-    dt = config.task.control_timestep
-    dominant = replay_moods(sensations, config.mind.emotions, dt)
-    with_total, with_direct = changes_per_hour(dominant[:, 0], dt)
-    none_total, none_direct = changes_per_hour(dominant[:, 1], dt)
-    return {
-        "changes_with": with_total,
-        "changes_without": none_total,
-        "direct_with": with_direct,
-        "direct_without": none_direct,
-    }
+    loaded = []
+    for folder in run_folders:
+        config = from_dict(records.read_json(folder / folders.CONFIG_FILE))
+        table = records.read_columns(folder, names)
+        trace = np.stack([table.column(n).to_numpy() for n in names], axis=1)
+        loaded.append((config, trace[int(len(trace) * (1.0 - fraction)) :]))
+    out: list[dict[str, float] | None] = [None] * len(loaded)
+    groups: dict[tuple[int, float], list[int]] = {}
+    for i, (config, trace) in enumerate(loaded):
+        groups.setdefault((len(trace), config.task.control_timestep), []).append(i)
+    for (_, dt), members in groups.items():
+        traces = np.stack([loaded[i][1] for i in members])
+        moods = replay_many(traces, [loaded[i][0].mind.emotions for i in members], dt)
+        for i, dominant in zip(members, moods, strict=True):
+            with_total, with_direct = changes_per_hour(dominant[:, 0], dt)
+            none_total, none_direct = changes_per_hour(dominant[:, 1], dt)
+            out[i] = {
+                "changes_with": with_total,
+                "changes_without": none_total,
+                "direct_with": with_direct,
+                "direct_without": none_direct,
+            }
+    return out

@@ -263,18 +263,16 @@ TRACE_HEADERS = ("learner", "trials", "per simulated hour", "with hormones: mean
 def trace_claim(root: Path, cfg: ReportConfig) -> list[dict[str, str]]:
     """Claim 6 on one trace (`inertia`): each recorded trial of a learner condition felt
     again with and without hormones; a paired one-sided Wilcoxon test per count."""
-    from emorl.experiments.inertia import trace_inertia
+    from emorl.experiments.inertia import traces_inertia
 
     rows = []
-    results = [r for r in load_results(root) if "summary" in r]
+    finished = [(r["condition"], trial_folder(root, r)) for r in load_results(root)
+                if "summary" in r]  # fmt: skip
     for condition in TRACE_CONDITIONS:
-        recorded = [
-            trial_folder(root, r) for r in results if r["condition"] == condition
-            and (trial_folder(root, r) / ROLLOUT_FILE).is_file()
-        ]  # fmt: skip
+        recorded = [f for c, f in finished if c == condition and (f / ROLLOUT_FILE).is_file()]
         if len(recorded) < 2:
             continue
-        values = [trace_inertia(folder, cfg.settled_fraction) for folder in recorded]
+        values = traces_inertia(recorded, cfg.settled_fraction)
         for what, label in (("direct", "happiness <-> negative switches"),
                             ("changes", "dominant-emotion changes")):  # fmt: skip
             with_, without = (
