@@ -190,19 +190,25 @@ def _name_option(message: str, kind: Any) -> str:
     return text
 
 
+def field_paths(cls: type, prefix: str = "") -> dict[str, Any]:
+    """Every settable leaf field of a config by dotted path, with its type:
+    'mind.controller.reward'."""
+    out = {}
+    hints = typing.get_type_hints(cls)
+    for field in dataclasses.fields(cls):
+        kind = hints[field.name]
+        path = f"{prefix}{field.name}"
+        if dataclasses.is_dataclass(kind):
+            out.update(field_paths(kind, path + "."))
+        else:
+            out[path] = kind
+    return out
+
+
 def _has_field(kind: Any, prefix: str, name: str) -> bool:
     """Whether the config at dotted `prefix` under `kind` (or any subcommand) has `name`."""
-    for cls in _dataclasses(kind):
-        hints = typing.get_type_hints(cls, include_extras=False)
-        for part in [p for p in prefix.split(".") if p]:
-            cls = hints.get(part)
-            if not dataclasses.is_dataclass(cls):
-                break
-            hints = typing.get_type_hints(cls)
-        else:
-            if name in hints:
-                return True
-    return False
+    path = f"{prefix}.{name}" if prefix else name
+    return any(path in field_paths(cls) for cls in _dataclasses(kind))
 
 
 def _dataclasses(kind: Any) -> list[type]:
@@ -227,7 +233,7 @@ def parse_value(kind: type[T], default: T, path: str, text: str) -> Any:
     as `--FIELD VALUE` would be; booleans are true/false, tuples space-separated values."""
     option = "--" + path.replace("_", "-")
     words = shlex.split(text) if text.strip() else [text]
-    leaf = _field_type(kind, path)
+    leaf = field_paths(kind)[path]
     if leaf is bool:
         if text.strip().lower() not in ("true", "false", "1", "0"):
             raise ValueError(f"{path} = {text!r}: must be true or false")
@@ -246,10 +252,3 @@ def parse_value(kind: type[T], default: T, path: str, text: str) -> Any:
 def _negated(option: str) -> str:
     head, _, leaf = option[2:].rpartition(".")
     return f"--{head}.no-{leaf}" if head else f"--no-{leaf}"
-
-
-def _field_type(kind: type, path: str) -> Any:
-    cls: Any = kind
-    for part in path.split("."):
-        cls = typing.get_type_hints(cls)[part]
-    return cls

@@ -15,6 +15,7 @@ from pathlib import Path
 from typing import Any
 
 from emorl.mind.controller import MindConfig
+from emorl.options import field_paths
 from emorl.world.task import TaskConfig
 
 MAX_STEPS = 2**53
@@ -99,20 +100,6 @@ def from_dict(tree: dict[str, Any]) -> RunConfig:
         return out
 
     return replace(RunConfig(), flat(tree, ""))
-
-
-def field_paths(cls: type = RunConfig, prefix: str = "") -> dict[str, Any]:
-    """Every settable leaf field by dotted path, with its type: 'mind.controller.reward'."""
-    out = {}
-    hints = typing.get_type_hints(cls)
-    for field in dataclasses.fields(cls):
-        kind = hints[field.name]
-        path = f"{prefix}{field.name}"
-        if dataclasses.is_dataclass(kind):
-            out.update(field_paths(kind, path + "."))
-        else:
-            out[path] = kind
-    return out
 
 
 def _coerce(path: str, kind: Any, value: Any) -> Any:
