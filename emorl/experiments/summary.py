@@ -53,6 +53,7 @@ class Tally:
         with no neutral between: the jumps the paper says hormones prevent."""
         self._last_choice = np.full(n, -1)
         self._last_mood = np.full(n, -1)
+        self._last_sign = mood_sign(self._last_mood)
         self.hungry_steps = np.zeros(n, dtype=np.int64)
         self._window_hungry = np.zeros(n, dtype=np.int64)
         self._window_energy, self._window_reward = np.zeros(n), np.zeros(n)
@@ -73,11 +74,11 @@ class Tally:
         self.decisions += m.decision
         self.switches += (m.choice != self._last_choice) & (self._last_choice >= 0)
         self._last_choice = m.choice.copy()
+        sign = mood_sign(m.dominant)  # +1 positive, -1 negative, 0 neutral
         if self.steps:
             self.mood_changes += m.dominant != self._last_mood
-            then, now = mood_sign(self._last_mood), mood_sign(m.dominant)
-            self.direct_switches += then * now < 0  # +1 positive, -1 negative, 0 neutral
-        self._last_mood = m.dominant.copy()
+            self.direct_switches += self._last_sign * sign < 0
+        self._last_mood, self._last_sign = m.dominant.copy(), sign
         self._window_energy += energy
         self._window_reward += m.reward
         self.steps += 1
