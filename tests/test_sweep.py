@@ -7,7 +7,14 @@ import pytest
 from emorl.cli import main
 from emorl.experiments import records
 from emorl.experiments.report import report
-from emorl.experiments.sweep import SweepConfig, load_results, plan, results, sweep
+from emorl.experiments.sweep import (
+    SweepConfig,
+    folder_name,
+    load_results,
+    plan,
+    results,
+    sweep,
+)
 from emorl.world.khepera import ARENA_XML
 
 TINY = ("duration=6", "figures=false", "record=false")
@@ -105,6 +112,7 @@ def test_a_failing_trial_is_recorded_and_the_sweep_goes_on(tmp_path):
         (["--grid", "duration=5,6", "--set", "record=false", "record=true"], "given twice"),
         (["--grid", "duration=5,6", "--set", "duration=7"], "both a condition's field and"),
         (["--grid", "duration=5,6", "--backend", "ray"], "pass --ray-local to accept"),
+        (["--grid", "duration=5", "--seeds", "2", "--record-seeds", "2"], "seed 2 is not one of"),
     ],
 )
 def test_bad_sweep_specs_get_one_line_errors_before_any_trial(tmp_path, args, message):
@@ -270,3 +278,31 @@ def test_ctrl_c_stops_a_process_sweep_in_one_line_and_keeps_what_finished(tmp_pa
     for folder in long:
         status = records.read_status(folder)
         assert status["state"] == "failed" and "interrupted at t = " in status["error"]
+
+
+def test_record_seeds_keep_only_their_rollouts_in_one_shared_batch(tmp_path):
+    changes = dict(set=("duration=6", "figures=false"), backend="serial", workers=1)
+    kept = sweep(tiny(tmp_path, "kept", record_seeds=(1,), **changes))
+    every = sweep(tiny(tmp_path, "every", **changes))
+    for condition in ("selection=learned", "selection=random"):
+        trials = kept / "trials" / folder_name(condition)
+        assert not (trials / "seed-0" / "rollout.parquet").exists()
+        assert (trials / "seed-1" / "rollout.parquet").is_file()
+        metadata = records.read_json(trials / "seed-0" / "metadata.json")
+        assert metadata["batch_size"] == 4  # recorded and unrecorded trials shared a batch
+    assert summaries(kept) == summaries(every)
+
+
+def test_a_trial_finished_before_a_config_field_existed_is_not_rerun(tmp_path):
+    spec = tiny(tmp_path, "older", backend="serial")
+    root = sweep(spec)
+    config = root / plan(spec)[0].folder.split("older/")[1] / "config.json"
+    tree = json.loads(config.read_text())
+    del tree["physics"]  # as a trial written before the field was added
+    config.write_text(json.dumps(tree))
+    from emorl.experiments.sweep import finished_result
+
+    assert finished_result(plan(spec)[0]) is not None
+    tree["duration"] = 7.0  # a changed value is still a changed trial
+    config.write_text(json.dumps(tree))
+    assert finished_result(plan(spec)[0]) is None

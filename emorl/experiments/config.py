@@ -16,6 +16,7 @@ from typing import Any
 
 from emorl.mind.controller import MindConfig
 from emorl.options import field_paths
+from emorl.world.robots import PHYSICS, PhysicsName
 from emorl.world.task import TaskConfig
 
 MAX_STEPS = 2**53
@@ -51,6 +52,10 @@ class RunConfig:
     """Open the web viewer on this run as it writes (in its own process)."""
     curve_window: float = 300.0
     """Seconds per point of the learning curve in the summary and figures."""
+    physics: PhysicsName = "mujoco"
+    """'mujoco' (MuJoCo in C on the CPU) or 'warp' (MuJoCo Warp, on a GPU if there is one:
+    `pip install -e ".[gpu]"`). Trajectories agree within the fidelity tolerances, not bit
+    for bit (float32, another collision pipeline): docs/engine.md."""
     task: TaskConfig = TaskConfig()
     mind: MindConfig = MindConfig()
 
@@ -74,6 +79,8 @@ class RunConfig:
             raise ValueError(f"seed = {self.seed}: must be an integer >= 0")
         if self.chunk_rows < 1:
             raise ValueError(f"chunk_rows = {self.chunk_rows!r}: must be >= 1")
+        if self.physics not in PHYSICS:
+            raise ValueError(f"physics = {self.physics!r}: use one of {', '.join(PHYSICS)}")
 
     @property
     def length(self) -> float:

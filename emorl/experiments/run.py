@@ -35,7 +35,7 @@ from emorl.mind.controller import LEARNED, Mind, MindStep, choice_names
 from emorl.mind.emotions import EMOTIONS, MOODS
 from emorl.mind.sensations import SENSATIONS, BodyRanges
 from emorl.world.khepera import Arena, load_arena
-from emorl.world.robots import Robots
+from emorl.world.robots import Robots, make_robots
 from emorl.world.task import Foraging, world_random
 from emorl.world.variation import draw_body
 
@@ -43,10 +43,10 @@ PROGRESS_EVERY = 250
 """Control steps between progress reports (5 s simulated): cheap and still lively."""
 
 SHARED_FIELDS = (
+    "physics",
     "duration",
     "quick",
     "quick_duration",
-    "record",
     "chunk_rows",
     "curve_window",
     "task.model",
@@ -99,6 +99,7 @@ def metadata(config: RunConfig, arena: Arena, batch: int, position: int) -> dict
         "seed": config.seed,
         "control_timestep": config.task.control_timestep,
         "physics_timestep": float(arena.model.opt.timestep),
+        "physics": physics_about(config.physics),
         "behaviours": list(BEHAVIOURS),
         "emotions": list(EMOTIONS),
         "sensations": list(SENSATIONS),
@@ -108,6 +109,13 @@ def metadata(config: RunConfig, arena: Arena, batch: int, position: int) -> dict
         "body_about": "factors on the MJCF's masses, tyre friction, servo gain and each IR and"
         " light sensor's gain (all 1 unless task.randomise.enabled)",
     }
+
+
+def physics_about(physics: str) -> str:
+    """The physics backend and its version, as a run's metadata records it."""
+    if physics == "warp":
+        return f"mujoco-warp {importlib.metadata.version('mujoco-warp')}"
+    return f"mujoco {mujoco.__version__}"
 
 
 def body_ranges(rules: Foraging) -> list[BodyRanges]:
@@ -131,7 +139,8 @@ def assemble(
     each from its own seed's streams, as every run builds them."""
     seeds = [c.seed for c in configs]
     bodies = [draw_body(c.task.randomise, c.seed) for c in configs]
-    robots = Robots(arena, len(configs), substeps, threads, bodies)
+    physics = configs[0].physics  # a shared field
+    robots = make_robots(physics, arena, len(configs), substeps, threads, bodies)
     rules = Foraging(arena, [c.task for c in configs], world_random(seeds), bodies=bodies)
     obs = rules.reset(robots)
     mind = Mind([c.mind for c in configs], body_ranges(rules), rules.sensor_angles, rules.dt, seeds)
@@ -228,12 +237,13 @@ def run_batch(
         errors = batch.finish(wall)
     except BaseException as err:  # the whole batch failed: every open trial says why
         message = f"{type(err).__name__}: {' '.join(str(err).split())}"
+        recorded = set()
         if batch is not None and batch.writer is not None:
             batch.writer.close_all(finished=False, error=message)
-        else:
-            for folder in written:
-                if not records.run_is_finished(folder):
-                    records.write_status(folder, folders.STATE_FAILED, error=message)
+            recorded = set(batch.recorded)
+        for b, folder in enumerate(written):
+            if b not in recorded and not records.run_is_finished(folder):
+                records.write_status(folder, folders.STATE_FAILED, error=message)
         for new, folder in zip(written, trial_folders, strict=True):
             if records.run_is_finished(new):  # finished before the failure: keep it
                 records.commit_run_folder(new, folder)
@@ -249,6 +259,11 @@ def run_batch(
         else:
             records.discard_run_folder(new, folder)
     return errors
+
+
+def _rows_of(value: Any, trials: list[int]) -> Any:
+    """The recorded trials' part of one rollout value: (B, ...) arrays, or one for all."""
+    return value[trials] if isinstance(value, np.ndarray) and value.ndim else value
 
 
 class Batch:
@@ -268,9 +283,15 @@ class Batch:
         self.learned = self.mind.selection == LEARNED
         self.tally = Tally(self.mind.choices, self.rules.dt, first.curve_window)
         self.writer = None
-        if first.record:
-            schemas = [records.rollout_schema(c, arena.n_lamps) for c in self.mind.choices]
-            self.writer = records.RolloutWriter(trial_folders, schemas, first.chunk_rows)
+        self.recorded = [b for b, c in enumerate(configs) if c.record]
+        """The trials that keep a rollout (the writer's runs, in this order)."""
+        self._slot = {b: k for k, b in enumerate(self.recorded)}
+        if self.recorded:
+            schemas = [
+                records.rollout_schema(self.mind.choices[b], arena.n_lamps) for b in self.recorded
+            ]
+            kept = [trial_folders[b] for b in self.recorded]
+            self.writer = records.RolloutWriter(kept, schemas, first.chunk_rows)
         self.steps = int(round(first.length / self.rules.dt))
         self.errors: list[str | None] = [None] * len(configs)
         """Why each trial stopped early (None while it runs)."""
@@ -309,7 +330,10 @@ class Batch:
         rules, robots, obs = self.rules, self.robots, self.obs
         command, m = self.mind.act(obs)
         if self.writer is not None:
-            self.writer.append(rollout_row(step, rules, robots.rows, obs, command, m))
+            row = rollout_row(step, rules, robots.rows, obs, command, m)
+            if len(self.recorded) < len(self.configs):
+                row = {key: _rows_of(value, self.recorded) for key, value in row.items()}
+            self.writer.append(row)
         self.tally.add(obs, m, rules.counters)
         if not self.running.all():  # a failed trial's robot stands still
             command = np.where(self.running[:, None], command, 0.0)
@@ -354,8 +378,8 @@ class Batch:
                 )
                 self.robots.stop(b, error)  # its physics stops too
             self.errors[b], self.running[b] = error, False
-            if self.writer is not None:
-                self.writer.close(int(b), finished=False, error=error)
+            if b in self._slot:
+                self.writer.close(self._slot[b], finished=False, error=error)
             else:
                 records.write_status(self.folders[b], folders.STATE_FAILED, error=error)
 
@@ -366,9 +390,9 @@ class Batch:
         for b in np.flatnonzero(self.running):
             folder, config = self.folders[b], self.configs[b]
             rows = 0
-            if self.writer is not None:
-                self.writer.close(int(b), finished=True, mark=False)
-                rows = int(self.writer.rows[b])
+            if b in self._slot:
+                self.writer.close(self._slot[b], finished=True, mark=False)
+                rows = int(self.writer.rows[self._slot[b]])
             records.write_json(
                 folder / folders.SUMMARY_FILE, summarize(self.tally, self.rules.counters, int(b))
             )

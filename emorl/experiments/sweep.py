@@ -24,11 +24,11 @@ from pathlib import Path
 from typing import Any, Literal
 
 from emorl.experiments import folders, records
-from emorl.experiments.config import RunConfig, field_paths, replace
+from emorl.experiments.config import RunConfig, field_paths, from_dict, replace, to_dict
 from emorl.experiments.presets import PRESETS
 from emorl.experiments.results import load_results
 from emorl.options import parse_value
-from emorl.world.robots import cores
+from emorl.world.robots import PhysicsName, cores
 
 Backend = Literal["process", "serial", "ray"]
 
@@ -36,6 +36,9 @@ DEFAULT_BATCH_SIZE = 64
 """Robots per batch: the loop's overhead per robot-step falls with the batch, to within a few
 per cent of its value at 128 robots by 64 (docs/performance.md), at about 2.3 MB a robot;
 sweeps smaller than workers x 64 trials are split so every worker has work."""
+WARP_BATCH_SIZE = 16384
+"""Robots per batch on warp: one warp data of that many worlds fills a GPU (at about 2.3 MB
+of host memory a robot for the rules and the mind, 38 GB)."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -58,12 +61,19 @@ class SweepConfig:
     """'process' (local processes), 'serial' (one after another, in this process) or 'ray'."""
     workers: int = 0
     """Batches run in parallel; 0 means one per core."""
-    batch_size: int = DEFAULT_BATCH_SIZE
-    """Most trials (robots) one process advances in lockstep. Not part of any trial's
-    identity: a resumed sweep may pack its trials differently."""
+    batch_size: int = 0
+    """Most trials (robots) one process advances in lockstep; 0: 64 on the C physics, up to
+    16384 (a condition's seeds in one warp data) on warp. Not part of any trial's identity:
+    a resumed sweep may pack its trials differently."""
     threads: int = 1
     """Physics threads per batch (MuJoCo steps its robots on them); with one worker per
     core, one thread each uses every core."""
+    physics: PhysicsName = "mujoco"
+    """Every trial's physics backend, 'mujoco' or 'warp' (a condition's own `physics`
+    wins)."""
+    record_seeds: tuple[int, ...] = ()
+    """Seeds whose rollouts and figures are kept; empty: every trial as its condition says.
+    1000 full rollouts are gigabytes: keep a few."""
     figures: bool = False
     """Draw each trial's figures as it ends (about 2 s each); `emorl figures SWEEP` draws
     them afterwards."""
@@ -88,8 +98,17 @@ class SweepConfig:
             raise ValueError(f"seeds = {self.seeds}: give 1 to {MAX_TRIALS} seeds per condition")
         if self.workers < 0:
             raise ValueError(f"workers = {self.workers}: give a count >= 1, or 0 for one per core")
-        if self.batch_size < 1:
-            raise ValueError(f"batch_size = {self.batch_size}: need at least 1 trial per batch")
+        if self.batch_size < 0:
+            raise ValueError(
+                f"batch_size = {self.batch_size}: need at least 1 trial per batch, or 0 for"
+                " the backend's default"
+            )
+        outside = [seed for seed in self.record_seeds if not 0 <= seed < self.seeds]
+        if outside:
+            raise ValueError(
+                f"record_seeds: seed {outside[0]} is not one of this sweep's seeds 0 .."
+                f" {self.seeds - 1}; give seeds below --seeds"
+            )
         if self.threads < 1:
             raise ValueError(f"threads = {self.threads}: need at least 1 physics thread")
         if self.backend == "ray" and not self.ray_address and not self.ray_local:
@@ -98,6 +117,20 @@ class SweepConfig:
                 " every network interface with no authentication: pass --ray-local to accept"
                 " that on a trusted network, or use --backend process"
             )
+
+    @property
+    def robots_per_batch(self) -> int:
+        """`batch_size`, or the physics backend's default for 0."""
+        if self.batch_size:
+            return self.batch_size
+        return WARP_BATCH_SIZE if self.physics == "warp" else DEFAULT_BATCH_SIZE
+
+    @property
+    def parallel(self) -> int:
+        """Batches run at once: `workers`, or one per core (one for warp: one device)."""
+        if self.workers:
+            return self.workers
+        return 1 if self.physics == "warp" else cores()
 
 
 @dataclasses.dataclass(frozen=True)
@@ -223,14 +256,17 @@ def plan(spec: SweepConfig) -> list[Trial]:
         safe = folder_name(name)
         for seed in range(spec.seeds):
             folder = root / folders.TRIALS_DIR / safe / f"seed-{seed}"
+            kept = not spec.record_seeds or seed in spec.record_seeds
             trial_changes = {
                 "figures": spec.figures,
+                "physics": spec.physics,
                 **changes,
                 **fixed,
                 "seed": seed,
                 "out": str(folder),
                 "overwrite": True,
                 "progress": False,
+                **({} if kept else {"record": False, "figures": False}),
             }
             replace(RunConfig(), trial_changes)  # a bad value stops the sweep before it starts
             trials.append(Trial(name, seed, str(folder), trial_changes))
@@ -338,6 +374,10 @@ def finished_result(trial: Trial) -> dict[str, Any] | None:
         config = records.read_json(folder / folders.CONFIG_FILE)
     except records.RunFolderError:
         return None
+    try:  # read as a config: a field added since the trial ran reads as its default
+        config = to_dict(from_dict(config))
+    except (ValueError, TypeError):
+        return None
     if identity(config) != identity(dataclasses.asdict(trial.config)):
         return None  # the sweep changed since this trial ran
     return {"condition": trial.condition, "seed": trial.seed, "folder": trial.folder,
@@ -442,8 +482,8 @@ def sweep(spec: SweepConfig) -> Path:
         },
     )  # fmt: skip
     todo = [trial for trial in trials if finished_result(trial) is None]
-    workers = spec.workers or cores()
-    work = batches(todo, spec.batch_size, workers)
+    workers = spec.parallel
+    work = batches(todo, spec.robots_per_batch, workers)
     bar = tqdm(total=sum(map(_steps, work)), unit="robot-step", unit_scale=True,
                disable=not spec.progress, mininterval=0.5)  # fmt: skip
     if spec.backend == "serial" or not work:

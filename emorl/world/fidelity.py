@@ -3,8 +3,9 @@
 `emorl fidelity` (and `tools/fidelity.py`, which calls it) prints these checks and draws one
 figure per curve; `tests/test_world.py` asserts them. All read the one table below, so a
 reference value or a tolerance cannot differ between what we report, draw and test. Motion is
-measured by driving the real task (`make_environment`); the senses by placing the robot
-statically and reading the task's own sensor models: IR only through `Rig.ir_counts`
+measured by driving the real task (the rules of `Foraging` on one robot of either physics
+backend, `--physics mujoco` or `warp`); the senses by placing the robot statically and
+reading the task's own sensor models: IR only through `Rig.ir_counts`
 (`InfraRed`), light only through `Rig.light_counts` (`Light`), so a change of a sensor's
 inputs changes one method here.
 
@@ -23,11 +24,11 @@ from typing import Any
 
 import mujoco as mj
 import numpy as np
-from dm_control.rl import control
 
-from emorl.world.khepera import KheperaPhysics
+from emorl.world.khepera import Arena, KheperaPhysics, load_arena
+from emorl.world.robots import PhysicsName, make_robots
 from emorl.world.sensing import InfraRed, Light, LightModelName
-from emorl.world.task import TaskConfig, make_environment
+from emorl.world.task import Foraging, TaskConfig, world_random
 
 # --- The reference table: every reference value, tolerance and manoeuvre parameter ---------
 
@@ -482,18 +483,25 @@ def table() -> tuple[Check, ...]:
 # --- Placement: put a sensor where a check needs it ------------------------------------
 
 
-def sensor_in_body(physics: KheperaPhysics, sensor: int) -> tuple[np.ndarray, np.ndarray]:
+def body_frame(physics: KheperaPhysics | Robot) -> tuple[np.ndarray, np.ndarray]:
+    """The robot frame's world position (3,) and rotation matrix (3, 3), from its readings."""
+    layout = physics.arena.layout
+    rotation = np.zeros(9)
+    mj.mju_quat2Mat(rotation, np.asarray(physics.rows[0, layout.body_quat], dtype=np.float64))
+    return np.asarray(layout.position(physics.rows)[0]), rotation.reshape(3, 3)
+
+
+def sensor_in_body(physics: KheperaPhysics | Robot, sensor: int) -> tuple[np.ndarray, np.ndarray]:
     """Position (2,) and unit axis (2,) of a sensor in the robot's frame, in the plane."""
     positions, axes = physics.sensor_frames()
-    body = physics.arena.layout.robot_body
-    rotation = physics.data.xmat[body].reshape(3, 3)
-    local = (positions[sensor] - physics.data.xpos[body]) @ rotation
+    centre, rotation = body_frame(physics)
+    local = (positions[sensor] - centre) @ rotation
     axis = axes[sensor] @ rotation
     return local[:2], axis[:2] / np.linalg.norm(axis[:2])
 
 
 def place_sensor(
-    physics: KheperaPhysics,
+    physics: KheperaPhysics | Robot,
     sensor: int,
     target: np.ndarray,
     distance: float,
@@ -544,14 +552,63 @@ class WallRun:
 # --- The rig: the real task, and the robot put where a manoeuvre needs it ---------------
 
 
-class Rig:
-    """The task's environment, with the robot placements the manoeuvres need."""
+class Robot:
+    """One robot of a physics backend under the task's rules, with the named readings of
+    `KheperaPhysics`: what the manoeuvres drive and read, on either backend."""
 
-    def __init__(self, config: TaskConfig | None = None, seed: int = 0):
-        self.env: control.Environment = make_environment(config or TaskConfig(), seed)
-        self.env.reset()
-        self.physics: KheperaPhysics = self.env.physics
+    def __init__(self, config: TaskConfig, seed: int, physics: PhysicsName = "mujoco"):
+        self.arena: Arena = load_arena(config.model or None)
+        self.layout = self.arena.layout
+        self.dt = config.control_timestep
+        substeps = config.substeps(self.arena.model.opt.timestep)
+        self.world = make_robots(physics, self.arena, 1, substeps)
+        self.rules = Foraging(self.arena, [config], world_random([seed]))
+        self.observation = self.rules.reset(self.world)
+
+    @property
+    def rows(self) -> np.ndarray:
+        """(1, nsensordata) the robot's readings."""
+        return self.world.rows
+
+    def step(self, left: float, right: float) -> dict[str, Any]:
+        """One control step at wheel commands (left, right); the task's observations."""
+        self.world.step(self.rules.clip(np.array([[left, right]], dtype=np.float64)))
+        self.observation = self.rules.after_step(self.world)
+        return self.observation
+
+    def place_robot(self, x: float, y: float, heading: float) -> None:
+        """Put the robot at rest at a pose, its readings those of the backend's own sensors."""
+        self.world.place(0, x, y, heading)
+        self.world.sense()
+
+    def pose(self) -> np.ndarray:
+        """(3,) x, y (m) and heading (rad) of the robot in the world."""
+        position, heading = self.layout.position(self.rows)[0], self.layout.heading(self.rows)[0]
+        return np.append(position[:2], heading)
+
+    def sensor_frames(self) -> tuple[np.ndarray, np.ndarray]:
+        """World positions (8, 3) and unit axes (8, 3) of the eight sensors."""
+        positions, axes = self.layout.sensor_frames(self.rows)
+        return positions[0], axes[0]
+
+    def ir_ranges(self) -> np.ndarray:
+        """(8, K) IR ray distances in metres, -1 where a ray hits nothing."""
+        return self.layout.ir_ranges(self.rows)[0]
+
+    def ir_incidence(self) -> np.ndarray:
+        """(8, K) cosine of each IR ray's incidence on what it hits (0 where nothing)."""
+        return self.layout.ir_incidence(self.rows)[0]
+
+
+class Rig:
+    """One robot under the task's rules, with the placements the manoeuvres need."""
+
+    def __init__(
+        self, config: TaskConfig | None = None, seed: int = 0, physics: PhysicsName = "mujoco"
+    ):
+        self.physics = Robot(config or TaskConfig(), seed, physics)
         self.arena = self.physics.arena
+        self.dt = self.physics.dt
         self.ir = InfraRed(self.arena)
         self.rng = np.random.default_rng(seed)
         self._light: dict[str, Light] = {}
@@ -581,11 +638,11 @@ class Rig:
         reach = abs(max(left, right, key=abs)) * SPEED_UNIT * duration + self.robot_radius()
         self._require_room(np.array([*OPEN_FLOOR, self.sensor_height()]), reach)
         p.place_robot(*OPEN_FLOOR, 0.0)
-        self.env.task.rules.energy[:] = 1.0  # a run must not end in a starvation respawn
-        dt = self.env.control_timestep()
+        p.rules.energy[:] = 1.0  # a run must not end in a starvation respawn
+        dt = self.dt
         poses = []
         for step in range(int(round(duration / dt))):
-            self.env.step([left, right])
+            p.step(left, right)
             if step + 1 >= int(round(TRANSIENT / dt)):
                 poses.append(p.pose())
         poses = np.array(poses)
@@ -596,7 +653,7 @@ class Rig:
         """Signed speed (mm/s) along the first pose's heading, from the first to the last."""
         start, end = poses[0], poses[-1]
         forward = np.array([np.cos(start[2]), np.sin(start[2])])
-        elapsed = (len(poses) - 1) * self.env.control_timestep()
+        elapsed = (len(poses) - 1) * self.dt
         return float((end[:2] - start[:2]) @ forward / elapsed * MM_PER_M)
 
     def straight_speed(self, u: float) -> float:
@@ -606,29 +663,29 @@ class Rig:
     def yaw_rate(self, u: float) -> float:
         """Yaw rate (rad/s, counter-clockwise positive) at -u left, +u right."""
         poses = self.drive(-u, u)
-        elapsed = (len(poses) - 1) * self.env.control_timestep()
+        elapsed = (len(poses) - 1) * self.dt
         return float((poses[-1, 2] - poses[0, 2]) / elapsed)
 
     def against_wall(self, phases: Sequence[tuple[float, float]]) -> list[WallRun]:
         """From rest facing the flat wall, the rim STALL_GAP off it: each (command, seconds)
         phase driven on both wheels in turn, recorded step by step."""
-        p, body = self.physics, self.arena.layout.robot_body
+        p = self.physics
         wall, look = self._wall_point(), np.array([np.cos(WALL_BEARING), np.sin(WALL_BEARING)])
         radius = self.robot_radius()
         x, y = wall[:2] - (radius + STALL_GAP) * look
         p.place_robot(float(x), float(y), WALL_BEARING)
-        self.env.task.rules.energy[:] = 1.0
-        dt = self.env.control_timestep()
+        p.rules.energy[:] = 1.0
+        dt = self.dt
         runs = []
         for command, seconds in phases:
             speeds, poses, depth, tilt = [], [], [], []
             for _ in range(int(round(seconds / dt))):
-                step = self.env.step([command, command])
-                speeds.append(np.array(step.observation["wheel_speeds"], dtype=np.float64))
+                observation = p.step(command, command)
+                speeds.append(np.array(observation["wheel_speeds"][0], dtype=np.float64))
                 poses.append(p.pose())
-                centre = np.array(p.data.xpos[body][:2])
-                depth.append(radius - (wall[:2] - centre) @ look)
-                vertical = p.data.xmat[body].reshape(3, 3)[2, 2]
+                centre, rotation = body_frame(p)
+                depth.append(radius - (wall[:2] - centre[:2]) @ look)
+                vertical = rotation[2, 2]
                 tilt.append(np.arccos(np.clip(vertical, -1.0, 1.0)))
             runs.append(WallRun(np.array(speeds), np.array(poses), np.array(depth),
                                 np.array(tilt)))  # fmt: skip
@@ -637,7 +694,7 @@ class Rig:
     def stall_reading(self, u: float) -> tuple[float, float]:
         """Mean wheel-speed reading, left and right, pressed head on against the wall at u."""
         (run,) = self.against_wall([(u, TRANSIENT + WINDOW)])
-        skip = int(round(TRANSIENT / self.env.control_timestep()))
+        skip = int(round(TRANSIENT / self.dt))
         left, right = np.mean(run.wheel_speeds[skip:], axis=0)
         return float(left), float(right)
 
@@ -649,7 +706,7 @@ class Rig:
             pushing, backing = self.against_wall(
                 [(PUSH_COMMAND, PUSH_TIME), (-PUSH_COMMAND, TRANSIENT + WINDOW)]
             )
-            skip = int(round(TRANSIENT / self.env.control_timestep()))
+            skip = int(round(TRANSIENT / self.dt))
             return {
                 "depth": float(np.max(pushing.depth) * MM_PER_M),
                 "tilt": float(np.degrees(np.max(pushing.tilt))),
@@ -1139,6 +1196,8 @@ class FidelityOptions:
     """Seed of the task and of the sensor noise."""
     out: Path = Path(DEFAULT_OUT)
     """Folder for the figures."""
+    physics: PhysicsName = "mujoco"
+    """Physics backend to check: 'mujoco' (C) or 'warp' (MuJoCo Warp, the same tolerances)."""
 
 
 def main(options: FidelityOptions) -> int:
@@ -1151,7 +1210,7 @@ def main(options: FidelityOptions) -> int:
     if out.exists() and not out.is_dir():
         raise ValueError(f"--out {out}: exists and is not a folder; name a folder for the figures")
 
-    rig = Rig(TaskConfig(model=options.model), seed=options.seed)
+    rig = Rig(TaskConfig(model=options.model), seed=options.seed, physics=options.physics)
     results = run(rig=rig)
     print(format_table(results))
 

@@ -22,6 +22,7 @@ import logging
 import os
 from collections.abc import Sequence
 from concurrent.futures import ThreadPoolExecutor
+from typing import Literal
 
 import mujoco as mj
 import numpy as np
@@ -36,6 +37,11 @@ from emorl.world.khepera import (
     set_lamps_active,
 )
 from emorl.world.variation import Body, apply_body
+
+PhysicsName = Literal["mujoco", "warp"]
+PHYSICS: tuple[str, ...] = PhysicsName.__args__
+"""The physics backends: MuJoCo in C on the CPU (`Robots`), or MuJoCo Warp, every robot in
+one warp data on a GPU or warp's CPU device (`emorl.world.warp_robots.WarpRobots`)."""
 
 _SENSOR_STAGE = int(mj.mjtDisableBit.mjDSBL_SENSOR)
 _RK4 = int(mj.mjtIntegrator.mjINT_RK4)
@@ -121,6 +127,13 @@ class Robots:
             place(self.models[robot], self.arena.layout, self.datas[robot], x, y, heading)
             self.rows[robot] = self._sensordata[robot]
 
+    def sense(self) -> None:
+        """Read every running robot's sensors again at its present state (a check of the
+        sensors themselves; a step already leaves them read)."""
+        for b in np.flatnonzero(self.alive):
+            mj.mj_forward(self.models[b], self.datas[b])
+            self.rows[b] = self._sensordata[b]
+
     def set_lamps(self, lit: np.ndarray) -> None:
         """Switch each robot's lamps to (B, L) lit, in their models' lights."""
         lit = np.asarray(lit, dtype=bool)
@@ -164,3 +177,21 @@ class Robots:
                     f" {likely_cause(self.models[b])}",
                 )
             self.rows[b] = self._sensordata[b]
+
+
+def make_robots(
+    physics: PhysicsName,
+    arena: Arena,
+    n: int,
+    substeps: int,
+    threads: int = 1,
+    bodies: Sequence[Body] | None = None,
+):
+    """B robots on the named physics backend (the warp one imported only when asked for)."""
+    if physics == "mujoco":
+        return Robots(arena, n, substeps, threads, bodies)
+    if physics == "warp":
+        from emorl.world.warp_robots import WarpRobots
+
+        return WarpRobots(arena, n, substeps, threads, bodies)
+    raise ValueError(f"physics = {physics!r}: use one of {', '.join(PHYSICS)}")
