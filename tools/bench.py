@@ -3,6 +3,7 @@
     python tools/bench.py [--batches 1 8 32 128] [--short 20] [--long 60] [--repeats 3]
                           [--threads 1] [--no-memory] [--no-sweep] [--rollout]
                           [--paper [--paper-code PATH]]
+    python tools/bench.py --physics warp [--worlds 1024 4096 16384 65536] [--device cuda:0]
 
 Every time is by CPU clock (`time.process_time`: all threads of this process, not the time it
 waits for a core) per robot-step, in steady state: the difference between a long and a short
@@ -29,6 +30,13 @@ memory each robot adds, and the throughput of a sweep on one core and on two (si
 robot-hours per wall-hour). With --paper: the paper preset at its trial length, trials per
 hour of wall time (run it on the code before a change with --paper-code to compare).
 
+With --physics warp: the MuJoCo Warp backend instead, at --worlds robots in one warp data
+(default 1k, 4k, 16k and 64k): robot control-steps and physics steps per second of its
+physics alone, with MuJoCo Warp's deterministic mode on and off, and of the full loop; the
+device's memory and this process's peak. Times are wall-clock here (the device does the work;
+every step ends with the readings copied to the host, so a step is finished when it
+returns), steady state as above.
+
 docs/performance.md explains the method and records the figures.
 """
 
@@ -36,6 +44,8 @@ from __future__ import annotations
 
 import argparse
 import copy
+import dataclasses
+import importlib.metadata
 import json
 import os
 import subprocess
@@ -51,7 +61,7 @@ from emorl.experiments import records
 from emorl.experiments.config import RunConfig
 from emorl.experiments.run import Batch
 from emorl.world.khepera import load_arena
-from emorl.world.robots import Robots
+from emorl.world.robots import PHYSICS, Robots
 from emorl.world.task import Foraging, world_random
 
 TARGET_LOOP = 0.8
@@ -211,6 +221,80 @@ def paper_trials_per_hour(code: str | None) -> tuple[float, int]:
     return trials / wall * 3600.0, trials
 
 
+KHEPERAX = 0.89e6
+"""Robot control-steps per second of Kheperax (kinematic, no contacts) on one GPU: the target."""
+
+
+def warp_steps(n: int, steps: int, deterministic: bool, device: str) -> float:
+    """Wall seconds of `steps` control steps of n warp robots under random held commands."""
+    from emorl.world.warp_robots import WarpRobots
+
+    arena = load_arena()
+    substeps = RunConfig().task.substeps(arena.model.opt.timestep)
+    robots = WarpRobots(arena, n, substeps, device=device, deterministic=deterministic)
+    Foraging(arena, [RunConfig().task] * n, world_random(range(n))).reset(robots)
+    low, high = arena.control_range
+    commands = np.random.default_rng(0).uniform(low, high, (steps, n, 2))
+    robots.step(commands[0])  # the placements reach the device
+    started = time.perf_counter()
+    for command in commands:
+        robots.step(command)
+    return time.perf_counter() - started
+
+
+def warp_loop(n: int, seconds: float) -> float:
+    """Wall seconds of the full loop of `emorl run` over n warp robots for `seconds`."""
+    arena = load_arena()
+    with tempfile.TemporaryDirectory() as tmp:
+        folders = [Path(tmp) / str(b) for b in range(n)]
+        for folder in folders:
+            records.create_run_folder(folder)
+        runs = [dataclasses.replace(c, physics="warp") for c in configs(n, seconds, False)]
+        substeps = runs[0].task.substeps(arena.model.opt.timestep)
+        batch = Batch(arena, runs, folders, substeps, 1)
+        started = time.perf_counter()
+        with np.errstate(all="ignore"):
+            for step in range(batch.steps):
+                batch.step(step)
+        return time.perf_counter() - started
+
+
+def warp_main(args: argparse.Namespace) -> None:
+    import resource
+
+    from emorl.world.warp_robots import import_warp, warp_device
+
+    wp, _ = import_warp()
+    device = warp_device(args.device)
+    dt = RunConfig().task.control_timestep
+    substeps = RunConfig().task.substeps(load_arena().model.opt.timestep)
+    short, long = round(args.short / dt), round(args.long / dt)
+    print(f"MuJoCo Warp {importlib.metadata.version('mujoco-warp')} on {device}"
+          f" ({wp.get_device(device).name}); wall-clock, steady state ({args.long:g} s -"
+          f" {args.short:g} s runs), best of {args.repeats}")  # fmt: skip
+    print(f"{'worlds':>7} | {'robot control-steps/s':>21} | {'physics steps/s':>15} |"
+          f" {'non-deterministic':>17} | {'full loop':>11} | {'memory MB':>9}")  # fmt: skip
+    warp_steps(min(args.worlds), 2, True, device)  # kernels compiled or loaded once
+    for n in args.worlds:
+        per_second = {}
+        for deterministic in (True, False):
+            best = min(
+                warp_steps(n, long, deterministic, device)
+                - warp_steps(n, short, deterministic, device)
+                for _ in range(args.repeats)
+            )
+            per_second[deterministic] = n * (long - short) / best
+        loop = min(warp_loop(n, args.long) - warp_loop(n, args.short) for _ in range(args.repeats))
+        loop_rate = n * (long - short) / loop
+        memory = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+        if wp.get_device(device).is_cuda:
+            memory = wp.get_mempool_used_mem_high(device) / 2**20
+        print(f"{n:>7} | {per_second[True]:>21,.0f} | {per_second[True] * substeps:>15,.0f} |"
+              f" {per_second[False]:>17,.0f} | {loop_rate:>11,.0f} | {memory:>9,.0f}")  # fmt: skip
+    print(f"target: more robot control-steps/s of the full loop than Kheperax's {KHEPERAX:,.0f}"
+          " on one H100-class GPU")  # fmt: skip
+
+
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--batches", type=int, nargs="*", default=[1, 8, 32, 128])
@@ -225,7 +309,14 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--paper-code", default="", help="checkout whose code --paper times")
     parser.add_argument("--memory-duration", type=float, default=RunConfig().duration)
     parser.add_argument("--batch-memory-duration", type=float, default=600.0)
+    parser.add_argument("--physics", choices=PHYSICS, default="mujoco")
+    parser.add_argument("--worlds", type=int, nargs="*", default=[1024, 4096, 16384, 65536],
+                        help="warp: robots in one warp data")  # fmt: skip
+    parser.add_argument("--device", default="", help="warp device; empty: warp's preferred")
     args = parser.parse_args(argv)
+    if args.physics == "warp":
+        warp_main(args)
+        return
     dt = RunConfig().task.control_timestep
     print(f"CPU-clock us per robot-step, steady state ({args.long:g} s - {args.short:g} s runs),"
           f" best of {args.repeats}; {args.threads} physics thread(s)")  # fmt: skip
