@@ -26,12 +26,17 @@ DESCRIPTION = (
 
 @dataclasses.dataclass(frozen=True)
 class ReportOptions:
-    """The claims report (Markdown, HTML, figures) of a sweep folder."""
+    """The claims report (Markdown, HTML, figures) of a sweep folder or its data file."""
 
     sweep: tyro.conf.Positional[Path]
-    """A sweep folder (written by emorl sweep)."""
+    """A sweep folder (written by emorl sweep), or a data file written by --data: the same
+    report, byte for byte, without the sweep's folders."""
     out: Path | None = None
-    """Folder for report.md, report.html and the figures; default: the sweep folder."""
+    """Folder for report.md, report.html and the figures; default: the sweep folder (the
+    data file's folder)."""
+    data: Path | None = None
+    """Also write the sweep's compact data file here (every trial's summary, the failed
+    trials, claim 6's counts on the recorded ones), from which the report rebuilds."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -104,13 +109,23 @@ def sweep_command(spec: Any) -> None:
 
 def report_command(options: ReportOptions) -> None:
     from emorl.experiments import folders
-    from emorl.experiments.report import report
+    from emorl.experiments.report import ReportConfig, gather, report, write_data
 
-    if not (options.sweep / folders.SWEEP_FILE).is_file():
+    source = options.sweep
+    if not source.is_file() and not (source / folders.SWEEP_FILE).is_file():
         raise ValueError(
-            f"{options.sweep}: not a sweep folder (no sweep.json); run emorl sweep first"
+            f"{source}: not a sweep folder (no sweep.json) nor a report data file; run emorl"
+            " sweep first"
         )
-    print(f"report: {report(options.sweep, options.out)}")
+    if options.data is not None:
+        if source.is_file():
+            raise ValueError(f"--data {options.data}: {source} is already a data file")
+        if options.data.exists() and not options.data.is_file():
+            raise ValueError(f"--data {options.data}: exists and is not a file; name a file")
+        evidence = gather(source, ReportConfig())
+        command = f"emorl report {source.name} --data {options.data.name}"
+        print(f"data: {write_data(evidence, options.data, command, ReportConfig())}")
+    print(f"report: {report(source, options.out)}")
 
 
 def figures_command(options: FiguresOptions) -> None:

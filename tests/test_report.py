@@ -1,13 +1,14 @@
 """The report's numbers: intervals and tests as scipy computes them, on known data."""
 
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
 from scipy import stats as sps
 
 from emorl.experiments import folders, records
-from emorl.experiments.report import CLAIMS, ReportConfig, collect, judge, report
+from emorl.experiments.report import CLAIMS, ReportConfig, collect, gather, judge, report
 
 
 def known_sweep(tmp_path, values: dict[str, list[float]]):
@@ -38,7 +39,7 @@ def test_claim_rows_match_scipy(tmp_path):
     emotion = list(rng.normal(1.0, 0.5, 10))
     random = list(rng.normal(4.0, 1.0, 10))
     root = known_sweep(tmp_path, {"emotion": emotion, "random": random})
-    data, failed = collect(root, ReportConfig())
+    data, failed = collect(gather(root).trials, ReportConfig())
     assert not failed
     row = judge(CLAIMS[0], data, ReportConfig())
     low, high = sps.t.interval(0.95, 9, loc=np.mean(emotion), scale=sps.sem(emotion))
@@ -64,7 +65,7 @@ def test_a_claim_that_does_not_hold_is_reported_as_not_reproduced(tmp_path):
 
 def test_missing_conditions_are_inconclusive_not_guessed(tmp_path):
     root = known_sweep(tmp_path, {"emotion": [1.0, 2.0, 1.5], "every-step": [3.0]})
-    data, _ = collect(root, ReportConfig())
+    data, _ = collect(gather(root).trials, ReportConfig())
     row = judge(CLAIMS[1], data, ReportConfig())
     assert row["verdict"] == "inconclusive" and "fewer than 2" in row["why"]
     json.dumps(row)
@@ -247,3 +248,51 @@ def test_the_sensitivity_study_runs_and_draws_each_metric_against_each_knob(tmp_
     figure = root / "figures" / "sensitivity.png"
     assert figure.is_file() and figure.stat().st_size > 10_000
     assert "sensitivity.png" in (root / "report.md").read_text()
+
+
+def test_the_data_file_rebuilds_the_sweeps_report_byte_for_byte(tmp_path):
+    from emorl.cli import main
+    from emorl.experiments.sweep import SweepConfig, sweep
+
+    spec = SweepConfig(
+        out=str(tmp_path / "tiny"), grid=("mind.controller.selection=learned,random",),
+        set=("duration=8", "figures=false", "curve_window=2"), seeds=3, backend="serial",
+        progress=False, report=False,
+    )  # fmt: skip
+    root = sweep(spec)
+    data = tmp_path / "data" / "tiny.json"
+    main(["report", str(root), "--out", str(tmp_path / "from-sweep"), "--data", str(data)])
+    main(["report", str(data), "--out", str(tmp_path / "from-data")])
+    for name in ("report.md", "report.html"):
+        assert (tmp_path / "from-data" / name).read_bytes() == (
+            tmp_path / "from-sweep" / name
+        ).read_bytes()
+    stored = json.loads(data.read_text())
+    assert set(stored["trials"]) == {"selection=learned", "selection=random"}
+    assert len(stored["trials"]["selection=random"]) == 3 and stored["failed"] == []
+    assert data.stat().st_size < 60_000  # compact: summaries, not rollouts
+
+
+COMMITTED = Path(__file__).resolve().parents[1] / "docs" / "results"
+"""The committed reports, each beside the data file it is rebuilt from."""
+REBUILT = {"sensitivity": COMMITTED / "sensitivity"}
+"""Data file stem -> the folder of its committed report."""
+
+
+@pytest.mark.parametrize("stem", sorted(REBUILT))
+def test_the_committed_reports_rebuild_from_their_data_byte_for_byte(tmp_path, stem):
+    report(COMMITTED / "data" / f"{stem}.json", tmp_path)
+    for name in ("report.md", "report.html"):
+        assert (tmp_path / name).read_bytes() == (REBUILT[stem] / name).read_bytes(), name
+
+
+def test_a_file_that_is_not_report_data_gets_one_line(tmp_path):
+    mine = tmp_path / "notes.json"
+    mine.write_text(json.dumps({"trials": [1, 2]}))
+    with pytest.raises(SystemExit) as stop:
+        from emorl.cli import main
+
+        main(["report", str(mine)])
+    text = str(stop.value.code)
+    assert "not a report data file" in text and "\n" not in text
+    assert json.loads(mine.read_text()) == {"trials": [1, 2]}

@@ -17,14 +17,13 @@ For TOST it is the lower bound 2 x (one side's power) - 1.
 from __future__ import annotations
 
 import argparse
-import json
 import math
 from pathlib import Path
 
 import numpy as np
 from scipy import stats as sps
 
-from emorl.experiments.report import ReportConfig, collect, settled
+from emorl.experiments.report import ReportConfig, collect, gather
 
 PRIMARY = ("eaten_per_hour", "hungry_fraction", "deaths_per_hour")
 """The protocol's primary metrics: energy eaten, time hungry, and deaths (a rate)."""
@@ -56,16 +55,7 @@ def main() -> None:
     parser.add_argument("--power", type=float, default=0.8)
     parser.add_argument("--alpha", type=float, default=0.05)
     args = parser.parse_args()
-    if args.sweep.suffix == ".json":  # per-trial summaries, by condition and seed
-        trials = json.loads(args.sweep.read_text())["trials"]
-        fraction = ReportConfig().settled_fraction
-        data = {
-            c: {m: [settled(s, m, fraction) for s in by_seed.values()] for m in PRIMARY}
-            for c, by_seed in trials.items()
-        }
-        failed = []
-    else:
-        data, failed = collect(args.sweep, ReportConfig())
+    data, failed = collect(gather(args.sweep, replay=False).trials, ReportConfig())
     if failed:
         print(f"{len(failed)} trials failed or are missing; they are left out")
     learners = [c for c in data if c not in REFERENCES]

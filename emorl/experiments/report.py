@@ -19,12 +19,12 @@ import matplotlib.pyplot as plt
 import numpy as np
 from scipy import stats as sps
 
-from emorl.experiments import stats
+from emorl.experiments import records, stats
 from emorl.experiments.figures import save
 from emorl.experiments.folders import FIGURES_DIR as FIGURES
 from emorl.experiments.folders import REPORT_HTML, REPORT_MD, ROLLOUT_FILE
 from emorl.experiments.presets import INTERVALS, KNOBS, LEARNERS, SENSITIVITY, knob_condition
-from emorl.experiments.results import METRICS, load_results, trial_folder
+from emorl.experiments.results import METRICS, load_results, summary_problem, trial_folder
 from emorl.experiments.summary import HOUR
 from emorl.mind.emotions import MOODS
 
@@ -162,9 +162,10 @@ def deaths_and_hours(summary: dict[str, Any], fraction: float) -> tuple[int, flo
     return int(round(deaths)), sum(spans) / HOUR
 
 
-def collect(root: Path, cfg: ReportConfig) -> tuple[dict[str, dict[str, np.ndarray]], list]:
+def collect(
+    results: list[dict[str, Any]], cfg: ReportConfig
+) -> tuple[dict[str, dict[str, np.ndarray]], list]:
     """Per condition, per metric, the values over seeds; and the failed trials."""
-    results = load_results(root)
     values: dict[str, dict[str, list[float]]] = {}
     failed = []
     for item in results:
@@ -260,19 +261,11 @@ TRACE_HEADERS = ("learner", "trials", "per simulated hour", "with hormones: mean
                  "without", "p (Wilcoxon, paired, with < without)", "verdict")  # fmt: skip
 
 
-def trace_claim(root: Path, cfg: ReportConfig) -> list[dict[str, str]]:
+def trace_claim(traces: dict[str, list[dict[str, float]]], cfg: ReportConfig) -> list[dict]:
     """Claim 6 on one trace (`inertia`): each recorded trial of a learner condition felt
     again with and without hormones; a paired one-sided Wilcoxon test per count."""
-    from emorl.experiments.inertia import traces_inertia
-
     rows = []
-    finished = [(r["condition"], trial_folder(root, r)) for r in load_results(root)
-                if "summary" in r]  # fmt: skip
-    for condition in TRACE_CONDITIONS:
-        recorded = [f for c, f in finished if c == condition and (f / ROLLOUT_FILE).is_file()]
-        if len(recorded) < 2:
-            continue
-        values = traces_inertia(recorded, cfg.settled_fraction)
+    for condition, values in traces.items():
         for what, label in (("direct", "happiness <-> negative switches"),
                             ("changes", "dominant-emotion changes")):  # fmt: skip
             with_, without = (
@@ -317,33 +310,121 @@ def _html_table(rows: list[dict[str, str]], columns, headers) -> str:
     return f"<table><thead><tr>{head}</tr></thead><tbody>{body}</tbody></table>"
 
 
-def figures(root: Path, data, out: Path) -> list[str]:
-    """Learning curves with 95 % bands and per-condition bars; returns file names."""
-    out.mkdir(parents=True, exist_ok=True)
-    names = []
-    conditions = list(data)
+CURVE_METRICS = ("eaten_per_hour", "hungry_fraction", "deaths_per_hour")
+"""The protocol's primary metrics and deaths: the learning curves' rows."""
+CURVES_PER_PANEL = 6
+"""Conditions per panel of the learning curves: more lines than this do not read."""
+REFERENCES = ("random", "arbiter", "avoid-only", "seek-only", "wall-only")
 
-    colours = dict(zip(conditions, plt.get_cmap("tab20").colors, strict=False))
-    fig, axes = plt.subplots(1, 2, figsize=(12, 4))
-    for ax, metric in zip(axes, ("deaths_per_hour", "mean_energy"), strict=True):
-        for c in conditions:
-            curves = [s["learning_curve"] for s in data[c]["_summaries"] if s["learning_curve"]]
-            if not curves:
-                continue
-            n = min(len(k) for k in curves)
-            t = np.array([w["time"] for w in curves[0][:n]]) / 60.0
-            y = np.array([[w[metric] for w in k[:n]] for k in curves])
-            mean = y.mean(axis=0)
-            ax.plot(t, mean, label=c, lw=1.2, color=colours[c])
-            if len(y) > 1:
-                cis = [stats.mean_ci(col) for col in y.T]
-                low, high = [ci.low for ci in cis], [ci.high for ci in cis]
-                ax.fill_between(t, low, high, alpha=0.12, color=colours[c])
-        ax.set_title(f"{METRICS[metric]} over time (mean, 95 % CI over seeds)")
-        ax.set_xlabel("simulated time (min)")
-    if axes[1].get_legend_handles_labels()[0]:
-        axes[1].legend(fontsize=7, ncol=2)
-    names.append(save(fig, out / "learning_curves.png").name)
+
+def curve_groups(conditions: list[str]) -> dict[str, list[str]]:
+    """The learning curves' panels: for the claims preset, the references, and per learner
+    its variants and its triggers; otherwise the conditions in order, a few per panel."""
+    groups: dict[str, list[str]] = {}
+    if refs := [c for c in REFERENCES if c in conditions]:
+        groups["references"] = refs
+    for learner in LEARNERS:
+        if learner not in conditions:
+            continue
+        own = [c for c in conditions if c.startswith(f"{learner}-")]
+        variants = [c for c in own if "-interval-" not in c][: CURVES_PER_PANEL - 1]
+        triggers = [c for c in own if "-interval-" in c][: CURVES_PER_PANEL - 1]
+        groups[f"{learner}: reward, perception, control"] = [learner, *variants]
+        if triggers:
+            groups[f"{learner}: decision triggers"] = [learner, *triggers]
+    placed = {c for group in groups.values() for c in group}
+    rest = [c for c in conditions if c not in placed]
+    for k in range(0, len(rest), CURVES_PER_PANEL):
+        groups[f"conditions {k + 1}-{min(k + CURVES_PER_PANEL, len(rest))}"] = rest[
+            k : k + CURVES_PER_PANEL
+        ]
+    return groups
+
+
+def learning_curves(data, out: Path) -> Path:
+    """Small multiples: each primary metric (rows) over simulated hours for each group of
+    conditions (columns), mean and 95 % band over seeds."""
+    groups = curve_groups(list(data))
+    fig, axes = plt.subplots(len(CURVE_METRICS), len(groups), squeeze=False,
+                             figsize=(3.6 * len(groups), 2.6 * len(CURVE_METRICS)),
+                             sharex=True)  # fmt: skip
+    for col, (title, conditions) in enumerate(groups.items()):
+        for row, metric in enumerate(CURVE_METRICS):
+            ax = axes[row][col]
+            for c in conditions:
+                curves = [s["learning_curve"] for s in data[c]["_summaries"]
+                          if s["learning_curve"] and metric in s["learning_curve"][0]]  # fmt: skip
+                if not curves:
+                    continue
+                n = min(len(k) for k in curves)
+                hours = np.array([w["time"] for w in curves[0][:n]]) / HOUR
+                y = np.array([[w[metric] for w in k[:n]] for k in curves])
+                (line,) = ax.plot(hours, y.mean(axis=0), lw=1.2, label=c)
+                if len(y) > 1:
+                    cis = [stats.mean_ci(v) for v in y.T]
+                    ax.fill_between(hours, [ci.low for ci in cis], [ci.high for ci in cis],
+                                    alpha=0.15, color=line.get_color())  # fmt: skip
+            if row == 0:
+                ax.set_title(title, fontsize=9)
+                if ax.get_legend_handles_labels()[0]:
+                    ax.legend(fontsize=6)
+            if col == 0:
+                ax.set_ylabel(METRICS[metric], fontsize=8)
+            if row == len(CURVE_METRICS) - 1:
+                ax.set_xlabel("simulated time (h)")
+    fig.suptitle("Learning curves (mean and 95 % CI over seeds, per curve window)")
+    return save(fig, out / "learning_curves.png")
+
+
+VERDICT_COLOURS = {"reproduced": "tab:green", "not reproduced": "tab:red",
+                   "inconclusive": "0.45"}  # fmt: skip
+
+
+def forest(judged: list[tuple[Claim, dict[str, Any]]], data, cfg: ReportConfig, out: Path):
+    """Each claim's effect, a - b with its 95 % interval, one panel per metric, the margin
+    dashed where the claim has one, coloured by verdict (after Holm)."""
+    panels: dict[str, list[tuple[Claim, dict[str, Any]]]] = {}
+    for claim, row in judged:
+        a, b = data.get(claim.a, {}).get(claim.metric), data.get(claim.b, {}).get(claim.metric)
+        if a is not None and b is not None and len(a) > 1 and len(b) > 1:
+            panels.setdefault(claim.metric, []).append((claim, row))
+    if not panels:
+        return None
+    tallest = max(len(v) for v in panels.values())
+    fig, axes = plt.subplots(1, len(panels), squeeze=False,
+                             figsize=(5.2 * len(panels), 1.0 + 0.42 * tallest))  # fmt: skip
+    for ax, (metric, rows) in zip(axes[0], panels.items(), strict=True):
+        for k, (claim, row) in enumerate(rows):
+            ci = stats.difference_ci(data[claim.a][metric], data[claim.b][metric])
+            colour = VERDICT_COLOURS.get(row["verdict"], "0.45")
+            spread = [[ci.difference - ci.low], [ci.high - ci.difference]]
+            ax.errorbar(ci.difference, k, xerr=spread, fmt="o", color=colour, capsize=3)
+            if claim.margin:
+                margin = getattr(cfg, claim.margin)
+                ax.plot([-margin, -margin], [k - 0.35, k + 0.35], ls="--", color="0.3", lw=0.8)
+                ax.plot([margin, margin], [k - 0.35, k + 0.35], ls="--", color="0.3", lw=0.8)
+        ax.axvline(0.0, color="0.6", lw=0.8)
+        ax.set_yticks(range(len(rows)),
+                      [f"{c.number} {c.family or ''}: {c.a} - {c.b}" for c, _ in rows],
+                      fontsize=7)  # fmt: skip
+        ax.invert_yaxis()
+        ax.set_xlabel(f"a - b, {METRICS[metric]}")
+    handles = [plt.Line2D([], [], marker="o", ls="", color=c, label=v)
+               for v, c in VERDICT_COLOURS.items()]  # fmt: skip
+    handles.append(plt.Line2D([], [], ls="--", color="0.3", label="margin"))
+    axes[0][-1].legend(handles=handles, fontsize=7, loc="lower right")
+    fig.suptitle("Each claim's effect: difference of means with its 95 % interval")
+    return save(fig, out / "forest.png")
+
+
+def figures(judged, data, cfg: ReportConfig, out: Path) -> list[str]:
+    """The report's figures (learning curves, the claims' forest plot, per-condition bars,
+    emotions, the sensitivity study's); returns their file names."""
+    out.mkdir(parents=True, exist_ok=True)
+    names = [learning_curves(data, out).name]
+    if (plot := forest(judged, data, cfg, out)) is not None:
+        names.append(plot.name)
+    conditions = list(data)
 
     metrics = ("deaths_per_hour", "mean_energy", "collisions_per_hour", "decisions_per_hour")
     fig, axes = plt.subplots(1, len(metrics), figsize=(16, 4))
@@ -412,11 +493,97 @@ def sensitivity_figure(data: dict[str, Any], out: Path) -> Path:
     return save(fig, out / "sensitivity.png")
 
 
-def report(root: Path, out: Path | None = None, cfg: ReportConfig = ReportConfig()) -> Path:
-    """Write report.md, report.html and figures for a sweep folder; returns report.md."""
-    root = Path(root)
-    out = Path(out) if out else root
-    data, failed = collect(root, cfg)
+DATA_FORMAT = 1
+"""Version of the report's data file (`write_data`)."""
+
+
+@dataclasses.dataclass(frozen=True)
+class Evidence:
+    """What a report is computed from: every trial's summary or error, and claim 6's counts
+    on each recorded learner trial. From a sweep folder (the counts replayed from its
+    rollouts) or from the compact data file `write_data` makes of it, which rebuilds the
+    same report byte for byte without the rollouts."""
+
+    name: str
+    """The sweep's name, as the report's header gives it."""
+    trials: list[dict[str, Any]]
+    """Per trial in the sweep's order: condition, seed, and its summary or its error."""
+    traces: dict[str, list[dict[str, float]]]
+    """Per learner condition, claim 6's four counts on each of its recorded trials."""
+
+
+def gather(source: Path, cfg: ReportConfig = ReportConfig(), replay: bool = True) -> Evidence:
+    """The evidence of a sweep folder, or of a data file written by `write_data`. `replay`
+    False leaves out claim 6's counts on a sweep folder (replaying its rollouts is slow)."""
+    source = Path(source)
+    if source.is_file():
+        return read_data(source, cfg)
+    from emorl.experiments.inertia import traces_inertia
+
+    trials = load_results(source)
+    if not replay:
+        return Evidence(source.name, trials, {})
+    finished = [(r["condition"], trial_folder(source, r)) for r in trials if "summary" in r]
+    traces = {}
+    for condition in TRACE_CONDITIONS:
+        recorded = [f for c, f in finished if c == condition and (f / ROLLOUT_FILE).is_file()]
+        if len(recorded) >= 2:
+            traces[condition] = traces_inertia(recorded, cfg.settled_fraction)
+    return Evidence(source.name, trials, traces)
+
+
+def write_data(evidence: Evidence, path: Path, command: str, cfg: ReportConfig) -> Path:
+    """The evidence as one compact JSON file: summaries by condition and seed, the failed
+    trials, claim 6's counts (computed over the last `settled_fraction`)."""
+    trials: dict[str, dict[str, Any]] = {}
+    for item in evidence.trials:
+        if "summary" in item:
+            trials.setdefault(item["condition"], {})[str(item["seed"])] = item["summary"]
+    failed = [{k: item[k] for k in ("condition", "seed", "error")}
+              for item in evidence.trials if "summary" not in item]  # fmt: skip
+    data = {"format": DATA_FORMAT, "name": evidence.name, "command": command,
+            "settled_fraction": cfg.settled_fraction, "trials": trials, "failed": failed,
+            "traces": evidence.traces}  # fmt: skip
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    records.write_json(path, data)
+    return path
+
+
+def read_data(path: Path, cfg: ReportConfig) -> Evidence:
+    """The evidence a data file holds, checked (one line naming the file if it is not one)."""
+    data = records.read_json(path)
+    trials = data.get("trials") if isinstance(data, dict) else None
+    if not isinstance(trials, dict) or not all(isinstance(v, dict) for v in trials.values()):
+        raise records.RunFolderError(
+            f"{path}: not a report data file (no trials by condition and seed); give a sweep"
+            " folder, or a file written by emorl report --data"
+        )
+    fraction = data.get("settled_fraction", cfg.settled_fraction)
+    if data.get("traces") and fraction != cfg.settled_fraction:
+        raise records.RunFolderError(
+            f"{path}: its claim 6 counts are over the last {fraction:.0%} of each run, the"
+            f" report's over {cfg.settled_fraction:.0%}; report from the sweep folder instead"
+        )
+    items = []
+    for condition, seeds in trials.items():
+        for seed, summary in seeds.items():
+            problem = summary_problem(summary)
+            item = {"condition": condition, "seed": int(seed)}
+            items.append({**item, "summary": summary} if problem is None
+                         else {**item, "error": f"broken trial: {problem}"})  # fmt: skip
+    items += [dict(f) for f in data.get("failed", [])]
+    return Evidence(str(data.get("name", path.stem)), items, dict(data.get("traces", {})))
+
+
+def report(source: Path, out: Path | None = None, cfg: ReportConfig = ReportConfig()) -> Path:
+    """Write report.md, report.html and figures for a sweep folder or a data file (`gather`);
+    returns report.md. Without `out`, beside the data: in the sweep folder, or the data
+    file's folder."""
+    source = Path(source)
+    out = Path(out) if out else (source.parent if source.is_file() else source)
+    evidence = gather(source, cfg)
+    data, failed = collect(evidence.trials, cfg)
     present = set(data) | {f["condition"] for f in failed}
     claims = [c for c in (*CLAIMS, *PROTOCOL_CLAIMS) if {c.a, c.b} <= present]
     rows = [judge(c, data, cfg) for c in claims]
@@ -425,8 +592,9 @@ def report(root: Path, out: Path | None = None, cfg: ReportConfig = ReportConfig
                        cfg.alpha)  # fmt: skip
     support = [judge(c, data, cfg) for c in (*SUPPORTING, *PROTOCOL_SUPPORT)
                if {c.a, c.b} <= present]  # fmt: skip
-    names = figures(root, data, out / FIGURES) if data else []
-    traces = trace_claim(root, cfg)
+    judged = list(zip(claims, rows, strict=True))
+    names = figures(judged, data, cfg, out / FIGURES) if data else []
+    traces = trace_claim(evidence.traces, cfg)
 
     condition_rows = []
     for c, per in data.items():
@@ -437,13 +605,15 @@ def report(root: Path, out: Path | None = None, cfg: ReportConfig = ReportConfig
     cheads = ("condition", "seeds", *METRICS.values())
 
     md = ["# emorl: does the sweep reproduce the paper's claims?", ""]
-    md += [f"Sweep folder: `{root.name}`. Metrics over the last "
+    md += [f"Sweep: `{evidence.name}`. Metrics over the last "
            f"{cfg.settled_fraction:.0%} of each run, mean and 95 % t-interval over seeds. "
            f"Tests: Welch t-tests (one-sided in the claimed direction), TOST for "
-           f"'no difference' (margin {cfg.deaths_margin:g} deaths/h), non-inferiority for "
-           f"'at least as good'; alpha = {cfg.alpha:g}, with Holm's correction across the "
-           "claims; a permutation test of the same hypothesis as a robustness column. A "
-           "claim that does not reproduce is reported as such.", ""]  # fmt: skip
+           f"'no difference' and non-inferiority for 'at least as good', at margins of "
+           f"{cfg.eaten_margin:g} energy eaten/h, {cfg.hungry_margin:g} of the time hungry "
+           f"and {cfg.deaths_margin:g} deaths/h; alpha = {cfg.alpha:g}, with Holm's "
+           "correction across each learner's claims; a permutation test of the same "
+           "hypothesis as a robustness column. A claim that does not reproduce is reported "
+           "as such.", ""]  # fmt: skip
     if rows:
         md += ["## Claims", ""] + _md_table(rows, COLUMNS, HEADERS) + [""]
         md += ["Why each verdict:", ""] + [f"- {r['claim']}: {r['why']}" for r in rows] + [""]

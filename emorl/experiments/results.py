@@ -36,9 +36,10 @@ METRICS = {
     "emotion_changes_per_hour": "emotion changes / h",
     "hungry_fraction": f"time hungry (energy < {HUNGRY_ENERGY:g})",
     "direct_switches_per_hour": "happiness <-> negative switches / h",
+    "mean_reward": "learner's reward / step",
 }
 """The numbers of summary.json the report compares, with their labels."""
-ADDED_METRICS = ("hungry_fraction", "direct_switches_per_hour")
+ADDED_METRICS = ("hungry_fraction", "direct_switches_per_hour", "mean_reward")
 """Metrics newer than some summaries: a summary written before one existed lacks it, and
 the report shows it as n/a for that trial instead of calling the trial broken."""
 SUMMARY_TABLES = {"learning_curve": list, "time_per_emotion": dict}
