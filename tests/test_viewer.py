@@ -209,6 +209,11 @@ def _plots_fit(page) -> None:
     assert len(boxes) >= 3, boxes
     assert max(bottom for _, bottom in boxes) <= VIEWPORT["height"], boxes
     assert page.locator(".uplot .u-legend.u-live").count() >= 3, "the legends do not hover"
+    shown = page.evaluate(
+        """() => [...document.querySelectorAll('.uplot .u-legend tr.u-series')]
+            .filter(r => r.getBoundingClientRect().height > 0).map(r => r.innerText)"""
+    )
+    assert shown and not any(label.startswith("now") for label in shown), shown
 
 
 @contextlib.contextmanager
@@ -607,8 +612,9 @@ def test_the_keyboard_plays_steps_and_jumps(app: ViewerApp, browser, tmp_path):
     view stays where it was (viser's camera keys are left alone)."""
     with _viewer_page(browser, app) as page:
         page.mouse.click(VIEWPORT["width"] // 2, VIEWPORT["height"] // 2)  # focus the 3D view
-        app.set_frame(100)
-        time.sleep(SETTLE_S)
+        for frame in (99, 100):  # viser redraws on change only: the second move redraws the
+            app.set_frame(frame)  # view once the environment map's lighting has loaded
+            time.sleep(SETTLE_S)
         before = page.screenshot()
         page.keyboard.press("L")
         assert _wait(lambda: app.frame == 101, timeout=10.0), app.frame
@@ -767,3 +773,36 @@ def test_a_video_clip_renders_the_replay_from_and_to_a_time(run_folder: Path, tm
         )  # fmt: skip
         assert bad.returncode == 1 and len(bad.stderr.strip().splitlines()) == 1, bad.stderr
         assert message in bad.stderr
+
+
+def test_plots_and_trail_are_sent_only_when_they_change(app: ViewerApp):
+    from emorl.viewer.plots import window, x_range
+
+    replay, plots = app.replay, app.plots
+
+    def drawn(frame):
+        index = window(replay, frame, plots.window_seconds, plots.style)
+        return plots._drawn(frame, index, x_range(replay, index, plots.style))
+
+    frame = next(f for f in range(replay.n // 2, replay.n - 1) if drawn(f) == drawn(f + 1))
+    index = window(replay, frame, plots.window_seconds, plots.style)
+    assert np.array_equal(index, window(replay, frame + 1, plots.window_seconds, plots.style))
+    later = next(f for f in range(frame, replay.n) if drawn(f) != drawn(frame))
+    handle = plots.handles["emotion"]
+    with app._lock:  # the viewer's own refreshes wait
+        plots.show(frame)
+        sent = handle.data
+        plots.show(frame + 1)  # the same window, the now-line in the same place: not sent
+        assert handle.data is sent
+        plots.show(later)
+        assert handle.data is not sent  # the now-line moved a position: sent again
+        scene = app.scene
+        sample = frame // scene._trail_stride() * scene._trail_stride()
+        scene.show(sample)
+        trail = scene.trail.points
+        scene.show(sample + 1)  # no new trail sample: the trail is not sent again
+        assert scene.trail.points is trail
+        scene.show(sample + scene._trail_stride())
+        assert scene.trail.points is not trail
+    span = handle.scales["x"]["range"]
+    assert span[0] < replay.time[index[0]] and span[1] > replay.time[index[-1]]

@@ -286,10 +286,11 @@ class ViewerApp:
     def _build_gui(self) -> None:
         gui, style = self.server.gui, self.style
         gui.set_panel_label("emorl replay")
-        width = f"{style.plots.number_box_em}em"  # our one addition to viser's page style
-        gui.add_html(
+        width = f"{style.plots.number_box_em}em"  # our additions to viser's page style:
+        gui.add_html(  # slider number boxes wide enough, and no "now" row in plot legends
             "<style>.mantine-Flex-root > .mantine-NumberInput-root"
-            f" {{ flex: 0 0 {width} !important; width: {width} !important; }}</style>"
+            f" {{ flex: 0 0 {width} !important; width: {width} !important; }}"
+            " .uplot .u-legend tr.u-series:last-child { display: none !important; }</style>"
         )
         self._title = gui.add_markdown("")
         if self.target.is_sweep:

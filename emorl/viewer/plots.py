@@ -154,12 +154,16 @@ def has_q(replay: Replay) -> bool:
 
 
 def window(replay: Replay, frame: int, seconds: float, style: PlotStyle) -> np.ndarray:
-    """Frame indices shown around `frame`: a window of simulated time, subsampled."""
+    """Frame indices shown around `frame`: a window of simulated time, subsampled on fixed
+    steps and moved in whole pages (`PlotStyle.page_fraction`), so that neighbouring
+    frames share their window and its samples."""
     steps = max(2, int(round(seconds / replay.dt)))
-    start = frame - int(round(steps * style.window_past))
+    stride = max(1, int(np.ceil(steps / style.max_points)))
+    page = max(stride, int(round(steps * style.page_fraction / stride)) * stride)
+    wanted = frame - int(round(steps * style.window_past))
+    start = int(round(wanted / page)) * page
     start = int(np.clip(start, 0, max(0, replay.n - steps)))
     stop = min(replay.n, start + steps)
-    stride = max(1, int(np.ceil((stop - start) / style.max_points)))
     return np.arange(start, stop, stride)
 
 
@@ -248,11 +252,20 @@ def chart_series(chart: Chart, style: PlotStyle) -> tuple[uplot.Series, ...]:
     return tuple(series)
 
 
+def x_range(replay: Replay, index: np.ndarray, style: PlotStyle) -> tuple[float, float]:
+    """The window's time span and a margin each side (the now-line shows at both ends)."""
+    low, high = float(replay.time[index[0]]), float(replay.time[index[-1]])
+    margin = max(high - low, replay.dt) * style.edge_margin
+    return low - margin, high + margin
+
+
 def chart_scales(
-    chart: Chart, y_range: tuple[float, float] | None = None
+    chart: Chart,
+    y_range: tuple[float, float] | None = None,
+    x_range: tuple[float, float] | None = None,
 ) -> dict[str, uplot.Scale]:
     scales: dict[str, uplot.Scale] = {
-        "x": uplot.Scale(time=False),
+        "x": uplot.Scale(time=False, range=x_range) if x_range else uplot.Scale(time=False),
         CURSOR_SCALE: uplot.Scale(range=CURSOR_RANGE),
         EVENT_SCALE: uplot.Scale(range=CURSOR_RANGE),
     }
@@ -303,7 +316,11 @@ class PlotPanel:
         self.extra = {CHOSEN_COLUMN: chosen_q(replay)}
         self.handles: dict[str, viser.GuiUplotHandle] = {}
         self.ranges: dict[str, tuple[float, float] | None] = {}
+        self._sent: tuple | None = None
+        """What the plots last drew (`_drawn`): a refresh that would draw the same sends
+        nothing."""
         index = window(replay, 0, self.window_seconds, self.style)
+        self.span = x_range(replay, index, self.style)
         for tab, keys in PLOT_TABS.items():
             place = panel.add_tab(tab, viser.Icon.CHART_LINE) if panel else contextlib.nullcontext()
             with place:
@@ -315,7 +332,7 @@ class PlotPanel:
                         data=data,
                         series=chart_series(chart, self.style),
                         title=chart.title,
-                        scales=chart_scales(chart, self.ranges[key]),
+                        scales=chart_scales(chart, self.ranges[key], self.span),
                         axes=chart_axes(chart),
                         legend=uplot.Legend(show=True, live=True),
                         cursor=uplot.Cursor(sync=uplot.Cursor_Sync(key=SYNC_KEY)),
@@ -345,26 +362,46 @@ class PlotPanel:
                 handle.series = chart_series(chart, self.style)
                 handle.title = chart.title
                 handle.axes = chart_axes(chart)
-                handle.scales = chart_scales(chart, self.ranges.get(key))
+                handle.scales = chart_scales(chart, self.ranges.get(key), self.span)
         self.charts = charts
         self.handles["q"].visible = has_q(replay)
+        self._sent = None
 
     def set_channel(self, channel: str) -> None:
         self.channel = channel
         self.set_replay(self.replay)
 
+    def _drawn(self, frame: int, index: np.ndarray, span: tuple[float, float]) -> tuple:
+        """What a refresh at `frame` draws: the run's rows, the window, and the now-line's
+        position among `PlotStyle.now_steps` across it."""
+        replay = self.replay
+        now = (float(replay.time[frame]) - span[0]) / (span[1] - span[0])
+        where = int(round(now * self.style.now_steps))
+        return (id(replay), replay.n, self.window_seconds, int(index[0]), len(index), where)
+
     def show(self, frame: int) -> None:
+        """Send the plots for a frame, unless they would draw what they already show: the
+        window moves in pages and the now-line in steps, so most refreshes send nothing.
+        viser's uPlot handle takes whole series only, so a refresh that is sent resends
+        every series of the plots."""
         replay = self.replay
         index = window(replay, frame, self.window_seconds, self.style)
+        span = x_range(replay, index, self.style)
+        drawn = self._drawn(frame, index, span)
+        if drawn == self._sent:
+            return
+        self._sent = drawn
+        paged = span != self.span
+        self.span = span
         with self.server.atomic():
             for key, chart in self.charts.items():
                 handle = self.handles[key]
                 if handle.visible:
                     data = chart_data(replay, chart, self.extra, index, frame, self.style)
                     wanted = y_range(chart, data)
-                    if wanted != self.ranges.get(key):  # only when the window needs another
+                    if paged or wanted != self.ranges.get(key):  # a new window or y range
                         self.ranges[key] = wanted
-                        handle.scales = chart_scales(chart, wanted)
+                        handle.scales = chart_scales(chart, wanted, span)
                     handle.data = data
 
 

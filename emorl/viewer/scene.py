@@ -312,6 +312,9 @@ class ReplayScene:
             )
         )
         self._last_mood: str | None = None
+        self._last_ir: np.ndarray | None = None
+        self._last_trail: tuple | None = None
+        self._last_label: str | None = None
         return frames[self.robot_body]
 
     def _body_cylinder(self) -> tuple[float, float, float]:
@@ -447,19 +450,28 @@ class ReplayScene:
         self._trail_rgb = np.where(index[:, None] >= 0, trail_rgb[index], fallback)
         self._last_lit = None
         self._last_release = None
+        self._last_ir = self._last_trail = self._last_label = None
 
     def pose(self, frame: int) -> tuple[np.ndarray, np.ndarray]:
         """The robot frame's position and wxyz that `show(frame)` sets."""
         x, y, heading = (self.replay.columns[c][frame] for c in ("x", "y", "heading"))
         return np.array([x, y, self.robot_z]), heading_wxyz(heading)
 
+    def _trail_stride(self) -> int:
+        steps = int(round(self.trail_seconds / self.replay.dt))
+        return max(1, int(np.ceil(steps / self.style.trail_max_points)))
+
     def _trail_points(self, frame: int) -> tuple[np.ndarray, np.ndarray]:
+        """The trail up to the last of its fixed samples at or before `frame` (every
+        `_trail_stride` steps): neighbouring frames share it, so it is sent only when it
+        gains a sample."""
         replay, style = self.replay, self.style
-        start = max(0, frame - int(round(self.trail_seconds / replay.dt)))
-        stride = max(1, int(np.ceil((frame + 1 - start) / style.trail_max_points)))
-        index = np.arange(frame, start - 1, -stride)[::-1]
+        stride = self._trail_stride()
+        last = frame // stride * stride
+        start = max(0, last - int(round(self.trail_seconds / replay.dt)))
+        index = np.arange(last, start - 1, -stride)[::-1]
         if len(index) < 2:
-            index = np.array([frame, frame])
+            index = np.array([last, last])
         xyz = np.stack(
             [
                 replay.columns["x"][index],
@@ -480,8 +492,10 @@ class ReplayScene:
         position, wxyz = self.pose(frame)
         lit = replay.lamp_lit[frame]
         release = replay.lamp_window[frame] > 0
-        points, colours = self._trail_points(frame)
-        with self.server.atomic():
+        trail = (frame // self._trail_stride(), self.trail_seconds, id(replay))
+        rgb = ir_colours(replay.ir[frame], self.ir_full, self.style.ir_stops)
+        label = f"{replay.dominant[frame]} · {replay.behaviour[frame]}"
+        with self.server.atomic():  # what did not change since the last frame is not sent
             self.robot.position = position
             self.robot.wxyz = wxyz
             for spinner in self.spinners:
@@ -490,8 +504,9 @@ class ReplayScene:
                 offset = spinner.joint_pos - turn.apply(spinner.joint_pos)
                 spinner.handle.wxyz = (body @ turn).wxyz
                 spinner.handle.position = spinner.body_pos + body.apply(offset)
-            rgb = ir_colours(replay.ir[frame], self.ir_full, self.style.ir_stops)
-            self.ir_rays.colors = np.repeat(rgb[:, None, :], 2, axis=1)
+            if self._last_ir is None or not np.array_equal(rgb, self._last_ir):
+                self.ir_rays.colors = np.repeat(rgb[:, None, :], 2, axis=1)
+                self._last_ir = rgb
             if self._last_lit is None or not np.array_equal(lit, self._last_lit):
                 for i, on in enumerate(lit):
                     self.lamp_lit_nodes[i].visible = bool(on)
@@ -501,9 +516,12 @@ class ReplayScene:
                 for i, on in enumerate(release):
                     self.odour_nodes[i].visible = bool(on)
                 self._last_release = release.copy()
-            self.trail.points = points
-            self.trail.colors = colours
-            self.label.text = f"{replay.dominant[frame]} · {replay.behaviour[frame]}"
+            if trail != self._last_trail:
+                self.trail.points, self.trail.colors = self._trail_points(frame)
+                self._last_trail = trail
+            if label != self._last_label:
+                self.label.text = label
+                self._last_label = label
             mood = str(replay.dominant[frame])
             if mood != self._last_mood:  # the body wears the dominant emotion's colour
                 self.mood.color = EMOTION_RGB.get(mood, FALLBACK_RGB)

@@ -112,6 +112,17 @@ class PlotStyle:
     """Fraction of the window before the cursor; the rest shows what comes next."""
     max_points: int = 400
     """Points per series sent per refresh at most: plots are subsampled beyond this."""
+    page_fraction: float = 0.125
+    """The window moves in pages of this fraction of its span, its samples on fixed
+    steps, so that between pages the lines stay as they were and only the now-line moves
+    (the cursor stays within half a page of `window_past`)."""
+    now_steps: int = 120
+    """Positions the now-line takes across a window: the plots are sent again only when
+    the line moves to the next one (at 1x and 60 s, twice a second, 4 px on a 460 px
+    panel) or the window pages, not on every refresh."""
+    edge_margin: float = 0.01
+    """Room left and right of the window's samples, as a fraction of its span, so the
+    now-line stays visible at the run's first and last step."""
     height: int = 170
     """Plot height in pixels: three plots a tab fit a 1000 px high window."""
     tick_size: float = 5.0
