@@ -529,12 +529,27 @@ def test_exported_html_plays_without_a_server(run_folder: Path, browser, tmp_pat
     page.on("console", lambda message: console.append(message.text))
     try:
         page.goto(out.as_uri())
-        _wait_for_scene(page)
+        scene = page.frame_locator("iframe")  # viser's scene, in our page beside the plots
+        frame = next(f for f in page.frames if f != page.main_frame)
+        _wait_for_scene(frame)
         assert _wait(lambda: any("Embedded data loaded" in m for m in console)), console
-        _close_notifications(page)
+        _close_notifications(frame)
         time.sleep(SETTLE_S)
         shot = page.screenshot(path=str(tmp_path / "export.png"))
-        assert _canvas_spread(page, shot) > MIN_SPREAD, "the exported scene did not render"
+        box = scene.locator(SCENE_CANVAS).first.bounding_box()
+        image = Image.open(io.BytesIO(shot)).convert("L")
+        crop = image.crop((box["x"], box["y"], box["x"] + box["width"], box["y"] + box["height"]))
+        assert np.asarray(crop, float).std() > MIN_SPREAD, "the exported scene did not render"
+        # the plots and the readout, offline, with a slider of their own
+        titles = page.locator("figcaption").all_inner_texts()
+        assert set(PLOT_TITLES) <= {t.split(":")[0] for t in titles} | set(titles), titles
+        assert page.locator("svg.plot polyline").count() >= len(PLOT_TITLES)
+        first = page.locator("#readout").inner_text()
+        now = page.locator("svg.plot .now").first.get_attribute("x1")
+        last = page.locator("#time").get_attribute("max")
+        page.locator("#time").fill(last)
+        assert page.locator("#readout").inner_text() != first and first.startswith("t = 0.00 s")
+        assert page.locator("svg.plot .now").first.get_attribute("x1") != now
     finally:
         page.close()
     assert not failed, f"failed requests: {failed}"

@@ -36,6 +36,7 @@ from emorl.viewer.data import (
 )
 from emorl.viewer.defaults import DEFAULT_HOST, DEFAULT_PORT, EXPORT_FPS, EXPORT_MAX_FRAMES
 from emorl.viewer.live import RunWatcher
+from emorl.viewer.page import export_page
 from emorl.viewer.plots import PlotPanel, inspection, readout
 from emorl.viewer.scene import CAMERA_MODES, ReplayScene, check_model
 from emorl.viewer.style import EMOTION_RGB, PlaybackStyle, PlotStyle, SceneStyle
@@ -619,9 +620,10 @@ def export_html(
     """Write a self-contained HTML replay of the run (a sweep's first trial).
 
     The 3D scene is recorded through viser's scene serializer, one pose per frame with
-    the recorded time between frames, and embedded with viser's client in one file:
-    it plays, pauses and scrubs in a browser with no server. GUI panels (plots) are
-    not part of a serialized scene. An existing `out` is replaced only with `overwrite`.
+    the recorded time between frames, and embedded with viser's client: it plays, pauses
+    and scrubs in a browser with no server. GUI panels are not part of a serialized scene,
+    so the file is a page of our own (`page.export_page`) with the scene beside the plots
+    and the readout. An existing `out` is replaced only with `overwrite`.
     """
     style = style or ViewerStyle()
     out = Path(out)
@@ -634,7 +636,7 @@ def export_html(
     if out.is_dir():
         raise RunFolderError(f"{out} is a folder; --export names the HTML file to write")
     target = open_target(Path(path))
-    _, replay = first_replay(target)
+    trial, replay = first_replay(target)
     check_model(replay)
     server = _quiet_server(DEFAULT_HOST, 0)
     try:
@@ -650,7 +652,8 @@ def export_html(
         for before, after in itertools.pairwise(frames):
             serializer.insert_sleep(float(replay.time[after] - replay.time[before]))
             scene.show(int(after))
-        html = serializer.as_html()
+        title = f"{Path(trial.folder).name} · {replay.n} steps ({replay.n * replay.dt:.1f} s)"
+        html = export_page(serializer.as_html(), replay, title, frames, style.plots)
     finally:
         with contextlib.redirect_stdout(io.StringIO()):
             server.stop()
