@@ -821,3 +821,44 @@ def test_plots_and_trail_are_sent_only_when_they_change(app: ViewerApp):
         assert scene.trail.points is not trail
     span = handle.scales["x"]["range"]
     assert span[0] < replay.time[index[0]] and span[1] > replay.time[index[-1]]
+
+
+def test_other_seeds_overlay_the_energy_and_reward_plots(sweep: Path, browser, tmp_path):
+    from emorl.viewer.plots import overlay_column
+
+    viewer = serve(sweep, port=0)
+    try:
+        assert (viewer.trial.condition, viewer.trial.seed) == ("learned", 1)
+        assert viewer.overlay("2, 1") == [2]  # the shown seed itself is not overlaid
+        energy = viewer.plots.charts["energy"]
+        assert [line.label for line in energy.lines] == ["energy", "seed 2"]
+        other = _recorded_energy(sweep / "learned-2")
+        n = min(len(other), viewer.replay.n)
+        np.testing.assert_array_equal(
+            viewer.plots.extra[overlay_column(2, "energy")][:n], other[:n]
+        )
+        assert "seed 2" in [s["label"] for s in viewer.plots.handles["reward"].series]
+        assert viewer.overlay("7") == [2] and "not a seed of learned" in viewer._notice.content
+        viewer.set_frame(viewer.replay.n // 2)
+        page = browser.new_page(viewport=VIEWPORT)
+        try:
+            page.goto(viewer.url)
+            _wait_for_scene(page)
+            _close_notifications(page)
+            page.get_by_role("tab", name="Energy & learning").click()
+            page.wait_for_function(
+                "() => [...document.querySelectorAll('.uplot .u-legend')]"
+                ".some(l => l.innerText.includes('seed 2'))",
+                timeout=LOAD_TIMEOUT_MS,
+            )
+            page.screenshot(path=str(tmp_path / "overlay.png"))
+        finally:
+            page.close()
+        viewer.select("random", 1)  # another condition: its own seeds, no overlay
+        assert [line.label for line in viewer.plots.charts["energy"].lines] == ["energy"]
+    finally:
+        viewer.close()
+
+
+def _recorded_energy(folder: Path) -> np.ndarray:
+    return pq.read_table(folder / folders.ROLLOUT_FILE, columns=["energy"]).column(0).to_numpy()

@@ -243,6 +243,9 @@ class ViewerApp:
         with self._lock:
             now = float(self.replay.time[self.frame])  # the other trial opens at this time
             self._generation += 1
+            if trial.condition != self.trial.condition:  # overlays are seeds of one condition
+                self.plots.set_overlays({})
+                self._overlay.value = ""
             self.trial, self.replay = trial, replay
             self.scene.remove()
             self.scene = ReplayScene(self.server, replay, self.style.scene)
@@ -254,6 +257,32 @@ class ViewerApp:
             self._note("")
             self._show(self._frame_at(now) if not self.following else self._start_frame(), False)
         self._start_follower()
+
+    def overlay(self, text: str) -> list[int]:
+        """Draw the energy and reward of other seeds of the shown condition (seed numbers
+        in `text`, e.g. "1 3") faint on those plots; returns the seeds overlaid."""
+        seeds, known = [], set(self.target.seeds(self.trial.condition))
+        for word in text.replace(",", " ").split():
+            if not word.isdigit() or int(word) not in known:
+                self._note(f"overlay: {word!r} is not a seed of {self.trial.condition}")
+                return sorted(self.plots.overlays)
+            if int(word) != self.trial.seed and int(word) not in seeds:
+                seeds.append(int(word))
+        overlays = {}
+        for seed in seeds:
+            try:
+                overlays[seed] = load_replay(self.target.trial(self.trial.condition, seed).folder)
+            except RunFolderError as error:
+                self._note(f"overlay: {error}")
+                return sorted(self.plots.overlays)
+        with self._lock:
+            self.plots.set_overlays(overlays)
+            self._plots_dirty = True
+            self._note("")
+            shown = " ".join(map(str, seeds))
+            if self._overlay.value != shown:
+                self._overlay.value = shown
+        return seeds
 
     def close(self) -> None:
         """Stop playback and following, then the server; closing twice does nothing."""
@@ -376,6 +405,17 @@ class ViewerApp:
                 [str(s) for s in self.target.seeds(self.trial.condition)],
                 initial_value=str(self.trial.seed),
             )
+            self._overlay = gui.add_text(
+                "Overlay seeds",
+                "",
+                hint="Other seeds of this condition, e.g. 1 3: their energy and reward"
+                " drawn faint on those plots",
+            )
+
+        @self._overlay.on_update
+        def _(event: viser.GuiEvent) -> None:
+            if event.client is not None:
+                self.overlay(self._overlay.value)
 
         @self._condition.on_update
         def _(event: viser.GuiEvent) -> None:

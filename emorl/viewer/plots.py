@@ -126,6 +126,15 @@ def reward_chart(replay: Replay, style: PlotStyle) -> Chart:
 
 CHOSEN_COLUMN = "q_chosen"
 """Derived column: the Q value of the behaviour running at each step."""
+OVERLAID = {"energy": "energy", "reward": "reward"}
+"""Plot -> the column other seeds' runs overlay on it (sweeps: *Overlay seeds*)."""
+OVERLAY_RGB: tuple[Rgb, ...] = ((150, 150, 150), (110, 170, 200), (200, 150, 110), (160, 130, 190))
+"""Faint colours of overlaid seeds, in turn."""
+
+
+def overlay_column(seed: int, column: str) -> str:
+    """The derived column of another seed's run on a plot."""
+    return f"seed {seed}: {column}"
 
 
 def q_chart(replay: Replay, style: PlotStyle) -> Chart:
@@ -312,8 +321,10 @@ class PlotPanel:
         names = replay.names("sensation")
         self.channel = names[0] if names else ""
         self.replay = replay
+        self.overlays: dict[int, Replay] = {}
+        """Other seeds' runs drawn faint on the overlaid plots, by seed."""
         self.charts = self._charts(replay)
-        self.extra = {CHOSEN_COLUMN: chosen_q(replay)}
+        self.extra = self._extra(replay)
         self.handles: dict[str, viser.GuiUplotHandle] = {}
         self.ranges: dict[str, tuple[float, float] | None] = {}
         self._sent: tuple | None = None
@@ -342,7 +353,7 @@ class PlotPanel:
         self.handles["q"].visible = has_q(replay)
 
     def _charts(self, replay: Replay) -> dict[str, Chart]:
-        return {
+        charts = {
             "emotion": emotion_chart(replay, self.style),
             "feeling": feeling_chart(replay, self.channel, self.style),
             "hormone": hormone_chart(replay, self.style),
@@ -350,11 +361,37 @@ class PlotPanel:
             "reward": reward_chart(replay, self.style),
             "q": q_chart(replay, self.style),
         }
+        for key, column in OVERLAID.items():
+            chart = charts[key]
+            rgb = [OVERLAY_RGB[k % len(OVERLAY_RGB)] for k in range(len(self.overlays))]
+            lines = tuple(
+                Line(f"seed {seed}", colour, overlay_column(seed, column))
+                for seed, colour in zip(self.overlays, rgb, strict=True)
+            )
+            charts[key] = dataclasses.replace(chart, lines=chart.lines + lines)
+        return charts
+
+    def _extra(self, replay: Replay) -> dict[str, np.ndarray]:
+        """Derived columns: the running behaviour's Q, and each overlaid seed's columns on
+        this run's steps (NaN past the other run's end)."""
+        extra = {CHOSEN_COLUMN: chosen_q(replay)}
+        for seed, other in self.overlays.items():
+            for column in OVERLAID.values():
+                values = np.full(replay.n, np.nan)
+                n = min(replay.n, other.n)
+                values[:n] = other.columns[column][:n]
+                extra[overlay_column(seed, column)] = values
+        return extra
+
+    def set_overlays(self, overlays: dict[int, Replay]) -> None:
+        """Draw other seeds' energy and reward faint beside this run's (none: {})."""
+        self.overlays = dict(overlays)
+        self.set_replay(self.replay)
 
     def set_replay(self, replay: Replay) -> None:
         """New rows or another run: charts keep their handles, lines follow the columns."""
         self.replay = replay
-        self.extra = {CHOSEN_COLUMN: chosen_q(replay)}
+        self.extra = self._extra(replay)
         charts = self._charts(replay)
         for key, chart in charts.items():
             if chart != self.charts.get(key):
