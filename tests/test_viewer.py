@@ -862,3 +862,23 @@ def test_other_seeds_overlay_the_energy_and_reward_plots(sweep: Path, browser, t
 
 def _recorded_energy(folder: Path) -> np.ndarray:
     return pq.read_table(folder / folders.ROLLOUT_FILE, columns=["energy"]).column(0).to_numpy()
+
+
+def test_a_click_on_a_plot_seeks_to_the_time_under_it(app: ViewerApp, browser, tmp_path):
+    with _viewer_page(browser, app) as page:
+        app.set_frame(0)
+        time.sleep(SETTLE_S)
+        over = page.locator(".uplot .u-over").first
+        box = over.bounding_box()
+        low, high = app.plots.span
+        for fraction in (0.75, 0.25):
+            page.mouse.click(box["x"] + fraction * box["width"], box["y"] + box["height"] / 2)
+            wanted = low + fraction * (high - low)
+            assert _wait(lambda w=wanted: abs(app.replay.time[app.frame] - w) < 3 * app.replay.dt)
+        rows = page.evaluate(
+            "() => [...document.querySelectorAll('label')]"
+            ".filter(l => l.textContent.trim() === 'emorl-plot-seek')"
+            ".map(l => l.getBoundingClientRect().height)"
+        )
+        assert rows == [0], "the plot-seek box is not hidden"
+        page.screenshot(path=str(tmp_path / "seek.png"))

@@ -37,7 +37,7 @@ from emorl.viewer.data import (
 from emorl.viewer.defaults import DEFAULT_HOST, DEFAULT_PORT, EXPORT_FPS, EXPORT_MAX_FRAMES
 from emorl.viewer.live import RunWatcher
 from emorl.viewer.page import export_page
-from emorl.viewer.plots import PlotPanel, inspection, readout
+from emorl.viewer.plots import SEEK_LABEL, SEEK_SCRIPT, PlotPanel, inspection, readout
 from emorl.viewer.scene import CAMERA_MODES, ReplayScene, check_model
 from emorl.viewer.style import EMOTION_RGB, PlaybackStyle, PlotStyle, SceneStyle
 
@@ -386,6 +386,11 @@ class ViewerApp:
             channels = self.replay.names("sensation")
             self._channel = gui.add_dropdown("Feeling channel", channels or [""])
             self._channel.on_update(lambda _: self._set_channel(self._channel.value))
+        self._seek = gui.add_text(SEEK_LABEL, "")  # hidden by the script: plot clicks
+        self._seek.on_update(lambda event: self._seek_click(self._seek.value))
+        gui.add_html(
+            f'<img alt="" src="data:," style="display:none" onerror="{html.escape(SEEK_SCRIPT)}">'
+        )
         panel = gui.add_panel()
         self.plots = PlotPanel(self.server, self.replay, style.plots, panel)
         panel.dock_right()
@@ -516,6 +521,20 @@ class ViewerApp:
             self._plots_dirty = True
 
     # ------------------------------------------------------------------ showing
+
+    def _seek_click(self, value: str) -> None:
+        """A click on a plot (`plots.SEEK_SCRIPT`): go to the time under it. The plots share
+        their x range (`PlotPanel.span`), so the fraction of the width names one time."""
+        fraction, _, _ = value.partition("|")
+        try:
+            at = float(fraction)
+        except ValueError:
+            return
+        if not 0.0 <= at <= 1.0:
+            return
+        with self._lock:
+            low, high = self.plots.span
+            self._show(self._frame_at(low + at * (high - low)), user=True)
 
     def _frame_at(self, seconds: float) -> int:
         """The first row at or after a simulated time (the last row if the run is shorter)."""

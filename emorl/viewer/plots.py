@@ -72,6 +72,33 @@ PLOT_TABS = {
 """The plots by tab: three a tab, so that each tab's plots fit a 1000 px high window."""
 EVENT_SCALE = "events"
 """The hidden 0..1 scale the event ticks sit on, one row per kind."""
+SEEK_LABEL = "emorl-plot-seek"
+"""The hidden text box a click on a plot writes to (`SEEK_SCRIPT`)."""
+SEEK_SCRIPT = """(() => { if (window.emorlSeek) return; window.emorlSeek = true;
+  const box = () => {
+    const label = [...document.querySelectorAll('label')]
+      .find(l => l.textContent.trim() === 'LABEL');
+    let row = label, input = null;
+    for (let k = 0; label && k < 6 && !input; k++) {
+      row = row.parentElement; if (!row) break; input = row.querySelector('input'); }
+    return input ? {input, row} : null; };
+  let clicks = 0;
+  document.addEventListener('click', event => {
+    const over = event.target.closest && event.target.closest('.uplot .u-over');
+    const found = box(); if (!over || !found) return;
+    const r = over.getBoundingClientRect();
+    const value = ((event.clientX - r.left) / r.width).toFixed(6) + '|' + (++clicks);
+    Object.getOwnPropertyDescriptor(HTMLInputElement.prototype, 'value').set
+      .call(found.input, value);
+    found.input.dispatchEvent(new Event('input', {bubbles: true})); }, true);
+  setInterval(() => { const found = box();
+    if (found && found.row.style.display !== 'none') found.row.style.display = 'none'; }, 300);
+})()""".replace("LABEL", SEEK_LABEL)
+"""Our small client addition (viser's plot handles have no click callback): a click on
+any plot writes where it landed, as a fraction of the plot's width and a click count, to
+the hidden text box `SEEK_LABEL`, which viser sends to the server like any input. It runs
+from an image's onerror in viser's HTML element (viser inserts HTML without running its
+scripts)."""
 SYNC_KEY = "emorl-plots"
 """uPlot cursor-sync group: hovering one plot shows the same time on all."""
 
