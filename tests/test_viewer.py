@@ -380,9 +380,22 @@ def _steps_as_values(table, schema) -> list[dict]:
     return out
 
 
-def test_live_run_is_followed_until_the_user_scrubs_back(run_folder: Path, tmp_path: Path):
-    """Replays a finished run's rows through the real writer, as a run in progress would."""
+def test_live_run_is_followed_until_the_user_scrubs_back(
+    run_folder: Path, tmp_path: Path, monkeypatch
+):
+    """Replays a finished run's rows through the real writer, as a run in progress would;
+    the reloads run at idle CPU priority, the page's side at normal priority."""
     from emorl.mind.behaviours import BEHAVIOURS
+    from emorl.viewer import app as viewer_app
+
+    policies = []
+
+    def reload(*args, **kwargs):  # the real reload, noting its thread's CPU policy
+        policies.append(os.sched_getscheduler(0))
+        return load_replay(*args, **kwargs)
+
+    load_replay = viewer_app.load_replay
+    monkeypatch.setattr(viewer_app, "load_replay", reload)
 
     schema = records.rollout_schema(BEHAVIOURS, n_lamps=3)
     rows = _steps_as_values(records.load_rollout(run_folder), schema)
@@ -399,7 +412,7 @@ def test_live_run_is_followed_until_the_user_scrubs_back(run_folder: Path, tmp_p
     waited.join(timeout=LIVE_TIMEOUT_S)
     assert not waited.is_alive(), "wait_for_rows did not see the first part"
     style = ViewerStyle(playback=PlaybackStyle(follow_poll_seconds=LIVE_POLL_S))
-    viewer = serve(live, port=0, style=style)
+    viewer = serve(live, port=0, style=style, reload_at_idle=True)
     try:
         assert viewer.replay.running and viewer.following
         assert viewer.frame == 2 * LIVE_CHUNK - 1
@@ -414,6 +427,8 @@ def test_live_run_is_followed_until_the_user_scrubs_back(run_folder: Path, tmp_p
         writer.close_all()
         assert _wait(lambda: not viewer.replay.running), "the finished run was not reloaded"
         assert viewer.replay.n == len(rows) and viewer.frame == 10
+        assert policies and set(policies) == {os.SCHED_IDLE}, policies
+        assert os.sched_getscheduler(0) == os.SCHED_OTHER
     finally:
         viewer.close()
 

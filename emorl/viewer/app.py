@@ -35,7 +35,7 @@ from emorl.viewer.data import (
     open_target,
 )
 from emorl.viewer.defaults import DEFAULT_HOST, DEFAULT_PORT, EXPORT_FPS, EXPORT_MAX_FRAMES
-from emorl.viewer.live import RunWatcher
+from emorl.viewer.live import RunWatcher, thread_priority
 from emorl.viewer.page import export_page
 from emorl.viewer.plots import SEEK_LABEL, SEEK_SCRIPT, PlotPanel, inspection, readout
 from emorl.viewer.scene import CAMERA_MODES, ReplayScene, check_model
@@ -108,10 +108,14 @@ class ViewerApp:
         port: int = DEFAULT_PORT,
         style: ViewerStyle | None = None,
         on_run_end: Callable[[], None] | None = None,
+        reload_at_idle: bool = False,
     ):
         self.target = target
         self.on_run_end = on_run_end
         """Called once when a followed run finishes or fails (e.g. to restore priority)."""
+        self.reload_at_idle = reload_at_idle
+        """Read a followed run's new rows at idle CPU priority (its thread alone), so the
+        run loses no CPU to the reloads while the page stays answered at normal priority."""
         self.trial = trial
         self.replay = replay
         self.style = style or ViewerStyle()
@@ -616,10 +620,13 @@ class ViewerApp:
             if not watcher.changed():
                 continue
             try:
+                thread_priority(idle=self.reload_at_idle)  # the heavy part: reading the rows
                 replay = load_replay(folder, model=(self.replay.model, self.replay.model_xml))
             except RunFolderError as error:
                 self._note(f"could not reload: {error}")
                 continue
+            finally:  # never hold the lock at idle priority: the page would wait on it
+                thread_priority(idle=False)
             with self._lock:
                 if generation != self._generation:
                     return
@@ -647,6 +654,7 @@ def serve(
     port: int = DEFAULT_PORT,
     style: ViewerStyle | None = None,
     on_run_end: Callable[[], None] | None = None,
+    reload_at_idle: bool = False,
 ) -> ViewerApp:
     """Check PATH (run or sweep folder) completely, then start serving it.
 
@@ -656,7 +664,7 @@ def serve(
     target = open_target(Path(path))
     trial, replay = first_replay(target)
     check_model(replay)
-    return ViewerApp(target, trial, replay, host, port, style, on_run_end)
+    return ViewerApp(target, trial, replay, host, port, style, on_run_end, reload_at_idle)
 
 
 def export_frames(replay: Replay, fps: float, max_frames: int) -> np.ndarray:

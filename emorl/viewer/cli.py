@@ -49,7 +49,9 @@ class ViewOptions:
     export_max_frames: int = EXPORT_MAX_FRAMES
     """Most frames in the export; the frame rate is lowered beyond."""
     background: bool = False
-    """Yield the CPU to the run being followed (idle priority until it ends)."""
+    """Yield the CPU to the run being followed: idle priority while waiting for its rows
+    and loading, then for each reload of its rows (the page itself is answered at normal
+    priority)."""
 
     def __post_init__(self):
         if self.port is not None and not 0 <= self.port <= MAX_PORT:
@@ -136,7 +138,10 @@ def view(options: ViewOptions) -> None:
             check_address(options.host, port)
         else:
             check_address(options.host, 0)  # the host must be ours; the default port may move
-        app = serve(path, host=options.host, port=port, on_run_end=on_run_end)
+        app = serve(path, host=options.host, port=port, on_run_end=on_run_end,
+                    reload_at_idle=options.background)  # fmt: skip
+        if options.background:  # imports done: the page is answered at normal priority,
+            normal_priority()  # only the reloads of the run's rows stay idle
     except KeyboardInterrupt:
         return
     print(f"{PROG}: serving {path} at {app.url} (Ctrl-C to stop)", flush=True)

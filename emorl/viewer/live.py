@@ -136,6 +136,17 @@ def idle_priority() -> bool:
     return True
 
 
+def thread_priority(idle: bool) -> None:
+    """The calling thread alone on SCHED_IDLE (or back to normal): a viewer that follows a
+    run reloads its rows at idle priority while its server answers the page at normal
+    priority (nothing where unsupported)."""
+    if not hasattr(os, "SCHED_IDLE"):
+        return
+    policy = os.SCHED_IDLE if idle else os.SCHED_OTHER
+    with contextlib.suppress(PermissionError):
+        os.sched_setscheduler(0, policy, os.sched_param(_PRIORITY))
+
+
 def normal_priority() -> None:
     """Back to ordinary scheduling once the followed run has ended (allowed unprivileged)."""
     if not hasattr(os, "SCHED_OTHER"):
