@@ -384,3 +384,16 @@ def test_bad_json_and_status_are_reported(tmp_path):
     (folder / STATUS_FILE).write_text(json.dumps({"state": "dancing", "rows": 0}))
     with pytest.raises(RunFolderError, match="'dancing' is not one of"):
         run_is_finished(folder)
+
+
+def test_an_overwrite_clears_what_a_killed_overwrite_left_beside_the_run(tmp_path):
+    run = records.create_run_folder(tmp_path / "seed-0")
+    records.write_status(run, records.STATE_FINISHED)
+    killed = records.create_run_folder(tmp_path / ".seed-0.new-4194999")
+    status = json.loads((killed / "status.json").read_text())
+    status["pid"] = 4194999  # beyond pid_max of most systems: no such process
+    (killed / "status.json").write_text(json.dumps(status))
+    alive = records.create_run_folder(tmp_path / ".seed-0.new-1")  # ours: still running
+    written = records.prepare_run_folder(run, overwrite=True)
+    assert written.name == f".seed-0.new-{os.getpid()}" and written.is_dir()
+    assert not killed.exists() and alive.exists() and (run / "status.json").is_file()

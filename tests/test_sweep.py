@@ -1,6 +1,7 @@
 """`emorl sweep` and `emorl report`: backends agree, resume works, bad specs stop early."""
 
 import json
+from pathlib import Path
 
 import pytest
 
@@ -240,10 +241,12 @@ def test_a_crafted_sweep_json_cannot_reach_outside_the_sweep(tmp_path):
     assert "outside the sweep folder" in str(stop.value.code)
 
 
-def test_ctrl_c_stops_a_process_sweep_in_one_line_and_keeps_what_finished(tmp_path):
+@pytest.mark.parametrize("stop", ["ctrl-c", "kill"])
+def test_ctrl_c_stops_a_process_sweep_in_one_line_and_keeps_what_finished(tmp_path, stop):
     """Ctrl-C reaches the sweep and its worker processes (one process group, as from a
-    terminal): finished trials keep their bytes, running ones say interrupted, and the
-    command prints one line."""
+    terminal), and `kill` (SIGTERM to the sweep alone) stops it the same way: finished
+    trials keep their bytes, running ones say interrupted, the command prints one line,
+    and no worker outlives it."""
     import os
     import signal
     import subprocess
@@ -268,8 +271,17 @@ def test_ctrl_c_stops_a_process_sweep_in_one_line_and_keeps_what_finished(tmp_pa
         time.sleep(0.2)
     time.sleep(2)  # let the long trials run a little, then press Ctrl-C
     kept = {p: p.read_bytes() for p in short}
-    os.killpg(child.pid, signal.SIGINT)
+    workers = Path(f"/proc/{child.pid}/task/{child.pid}/children").read_text().split()
+    assert workers
+    if stop == "ctrl-c":
+        os.killpg(child.pid, signal.SIGINT)
+    else:
+        os.kill(child.pid, signal.SIGTERM)
     _, stderr = child.communicate(timeout=120)
+    deadline = time.time() + 30
+    while time.time() < deadline and any(Path(f"/proc/{w}").exists() for w in workers):
+        time.sleep(0.2)
+    assert not [w for w in workers if Path(f"/proc/{w}").exists()], "a worker outlived it"
     assert child.returncode == 1
     assert stderr.strip().splitlines() == [
         "emorl sweep: interrupted; what finished is kept, and a rerun resumes"

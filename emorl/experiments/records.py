@@ -15,6 +15,7 @@ from __future__ import annotations
 import contextlib
 import dataclasses
 import enum
+import glob
 import json
 import math
 import os
@@ -290,8 +291,21 @@ def prepare_run_folder(path: Path, overwrite: bool = False) -> Path:
         temp = path.parent / f".{path.name}{NEW_SUFFIX}{os.getpid()}"
         if temp.exists():
             shutil.rmtree(temp)
+        for stale in path.parent.glob(f".{glob.escape(path.name)}{NEW_SUFFIX}*"):
+            if stale.is_dir() and not _writer_alive_in(stale):  # a killed rerun's leftovers
+                shutil.rmtree(stale, ignore_errors=True)
         return create_run_folder(temp)
     return create_run_folder(path, overwrite)
+
+
+def _writer_alive_in(folder: Path) -> bool:
+    """Whether the process writing a run folder still runs (True if it cannot be told)."""
+    from emorl.experiments.process import writer_alive
+
+    try:
+        return writer_alive(read_status(folder))
+    except RunFolderError:
+        return False  # no readable status: nothing of value in it
 
 
 def commit_run_folder(written: Path, path: Path) -> None:

@@ -12,11 +12,15 @@ a trial that fails is recorded with its error and the sweep goes on.
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import hashlib
 import itertools
 import math
+import os
+import signal
 import tempfile
+import threading
 import time
 import traceback
 from collections.abc import Callable, Iterator
@@ -422,12 +426,35 @@ def _processes(work, threads: int, workers: int, progress) -> Iterator[list[dict
     with context.Manager() as manager, ProcessPoolExecutor(workers, mp_context=context) as pool:
         queue = manager.Queue()
         pending = {pool.submit(run_trials, batch, threads, queue.put) for batch in work}
-        while pending:
-            done, pending = wait(pending, timeout=0.5, return_when=FIRST_COMPLETED)
-            while not queue.empty():
-                progress(queue.get())
-            for future in done:
-                yield future.result()
+        previous = _terminate_like_ctrl_c(pool)
+        try:
+            while pending:
+                done, pending = wait(pending, timeout=0.5, return_when=FIRST_COMPLETED)
+                while not queue.empty():
+                    progress(queue.get())
+                for future in done:
+                    yield future.result()
+        finally:
+            if previous is not None:
+                signal.signal(signal.SIGTERM, previous)
+
+
+def _terminate_like_ctrl_c(pool) -> Any:
+    """A sweep told to stop (SIGTERM, as `kill` sends) stops as after Ctrl-C: its workers
+    get SIGINT, so each running trial keeps its rows and says where it stopped, and the
+    sweep ends. Without this the workers, in their own processes, ran on orphaned and
+    wrote beside the rerun that resumed the sweep."""
+    if threading.current_thread() is not threading.main_thread():
+        return None  # signal handlers belong to the main thread
+
+    def stop(signum, frame):
+        signal.signal(signal.SIGTERM, signal.SIG_DFL)  # a second SIGTERM kills at once
+        for process in list(pool._processes.values()):  # the pool's workers (no public API)
+            with contextlib.suppress(ProcessLookupError):
+                os.kill(process.pid, signal.SIGINT)
+        raise KeyboardInterrupt
+
+    return signal.signal(signal.SIGTERM, stop)  # the handler before, restored at the end
 
 
 def _ray(work, threads: int, workers: int, address: str, progress):
