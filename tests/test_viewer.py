@@ -897,3 +897,32 @@ def test_a_click_on_a_plot_seeks_to_the_time_under_it(app: ViewerApp, browser, t
         )
         assert rows == [0], "the plot-seek box is not hidden"
         page.screenshot(path=str(tmp_path / "seek.png"))
+
+
+@pytest.fixture(scope="module")
+def paper_sweep(tmp_path_factory) -> Path:
+    """The paper preset's conditions, 2 seeds of 4 s: every claim has its two conditions."""
+    from emorl.experiments.sweep import SweepConfig, sweep
+
+    spec = SweepConfig(out=str(tmp_path_factory.mktemp("paper") / "sweep"), preset="paper",
+                       set=("duration=4", "figures=false"), seeds=2, backend="serial",
+                       progress=False, report=False)  # fmt: skip
+    return sweep(spec)
+
+
+def test_the_sweep_page_lists_the_claims_and_opens_their_trials(paper_sweep, browser, tmp_path):
+    viewer = serve(paper_sweep, port=0)
+    try:
+        first = next(iter(viewer.claims))
+        assert first.startswith("1. Behaviour-based learning")
+        viewer.open_claim(first, "its b")
+        assert (viewer.trial.condition, viewer.trial.seed) == ("random", 0)
+        assert viewer._condition.value == "random" and "emotion vs random" in viewer._notice.content
+        with _viewer_page(browser, viewer) as page:
+            page.get_by_text("Claims", exact=True).click()
+            page.get_by_role("button", name="Learning curves").click()
+            page.wait_for_selector(".mantine-Modal-content img", timeout=LOAD_TIMEOUT_MS)
+            assert page.locator(".mantine-Modal-content img").bounding_box()["width"] > 200
+            page.screenshot(path=str(tmp_path / "claims.png"))
+    finally:
+        viewer.close()

@@ -493,6 +493,25 @@ def sensitivity_figure(data: dict[str, Any], out: Path) -> Path:
     return save(fig, out / "sensitivity.png")
 
 
+def judge_claims(data, failed: list, cfg: ReportConfig) -> list[tuple[Claim, dict[str, Any]]]:
+    """Every claim whose two conditions the sweep has, judged, Holm-corrected within each
+    learner's family: (claim, its table row)."""
+    present = set(data) | {f["condition"] for f in failed}
+    claims = [c for c in (*CLAIMS, *PROTOCOL_CLAIMS) if {c.a, c.b} <= present]
+    rows = [judge(c, data, cfg) for c in claims]
+    for family in dict.fromkeys(c.family for c in claims):  # Holm within each learner's
+        correct_family([r for r, c in zip(rows, claims, strict=True) if c.family == family],
+                       cfg.alpha)  # fmt: skip
+    return list(zip(claims, rows, strict=True))
+
+
+def sweep_claims(source: Path, cfg: ReportConfig = ReportConfig()):
+    """A sweep's judged claims and per-condition data from its summaries alone (no
+    rollouts replayed): what the viewer's sweep page shows."""
+    data, failed = collect(gather(source, cfg, replay=False).trials, cfg)
+    return judge_claims(data, failed, cfg), data
+
+
 DATA_FORMAT = 1
 """Version of the report's data file (`write_data`)."""
 
@@ -584,15 +603,11 @@ def report(source: Path, out: Path | None = None, cfg: ReportConfig = ReportConf
     out = Path(out) if out else (source.parent if source.is_file() else source)
     evidence = gather(source, cfg)
     data, failed = collect(evidence.trials, cfg)
+    judged = judge_claims(data, failed, cfg)
+    rows = [row for _, row in judged]
     present = set(data) | {f["condition"] for f in failed}
-    claims = [c for c in (*CLAIMS, *PROTOCOL_CLAIMS) if {c.a, c.b} <= present]
-    rows = [judge(c, data, cfg) for c in claims]
-    for family in dict.fromkeys(c.family for c in claims):  # Holm within each learner's
-        correct_family([r for r, c in zip(rows, claims, strict=True) if c.family == family],
-                       cfg.alpha)  # fmt: skip
     support = [judge(c, data, cfg) for c in (*SUPPORTING, *PROTOCOL_SUPPORT)
                if {c.a, c.b} <= present]  # fmt: skip
-    judged = list(zip(claims, rows, strict=True))
     names = figures(judged, data, cfg, out / FIGURES) if data else []
     traces = trace_claim(evidence.traces, cfg)
 

@@ -426,6 +426,60 @@ class ViewerApp:
             if event.client is not None:
                 self.overlay(self._overlay.value)
 
+        self._build_claims()
+
+    def _build_claims(self) -> None:
+        """The sweep page: the report's claims judged from the sweep's summaries, each
+        opening its trials, and the learning curves of every condition."""
+        from emorl.experiments.report import sweep_claims
+
+        self.claims = {}
+        try:
+            judged, self._sweep_data = sweep_claims(self.target.path)
+        except (RunFolderError, ValueError):  # trials not run yet, or none the report reads
+            return
+        gui = self.server.gui
+        with gui.add_folder("Claims", expand_by_default=False):
+            lines = [f"- **{row['verdict']}**: {row['claim']} ({row['compared']}, "
+                     f"{row['metric']})" for _, row in judged]  # fmt: skip
+            gui.add_markdown("\n".join(lines) or "*no claim's conditions in this sweep*")
+            self.claims = {row["claim"]: claim for claim, row in judged}
+            if self.claims:
+                self._claim = gui.add_dropdown("Claim", list(self.claims))
+                opens = gui.add_button_group("Open", ["its a", "its b"])
+                opens.on_click(lambda event: self.open_claim(self._claim.value, event.target.value))
+            curves = gui.add_button("Learning curves", icon=viser.Icon.CHART_LINE)
+            curves.on_click(lambda event: self._show_curves(event.client))
+
+    def open_claim(self, claim: str, side: str = "its a") -> None:
+        """Show the first seed of a claim's condition a (or b), so its trials are one
+        dropdown away; the notice names the claim's comparison."""
+        chosen = self.claims[claim]
+        condition = chosen.a if side == "its a" else chosen.b
+        seeds = self.target.seeds(condition)
+        if not seeds:
+            self._note(f"no trials of {condition}")
+            return
+        self.select(condition, seeds[0])
+        self._sync_picker()
+        self._note(f"{claim}: {chosen.a} vs {chosen.b}; showing {condition}")
+
+    def _show_curves(self, client: viser.ClientHandle | None) -> None:
+        """The report's learning curves of every condition, in a window over the page."""
+        if client is None:
+            return
+        import tempfile
+
+        from PIL import Image
+
+        from emorl.experiments.report import learning_curves
+
+        with tempfile.TemporaryDirectory() as tmp:
+            image = np.asarray(Image.open(learning_curves(self._sweep_data, Path(tmp))))
+        with client.gui.add_modal("Learning curves (mean, 95 % CI over seeds)") as modal:
+            client.gui.add_image(image[..., :3])
+            client.gui.add_button("Close").on_click(lambda _: modal.close())
+
         @self._condition.on_update
         def _(event: viser.GuiEvent) -> None:
             if event.client is None:
