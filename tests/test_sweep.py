@@ -260,7 +260,10 @@ def test_ctrl_c_stops_a_process_sweep_in_one_line_and_keeps_what_finished(tmp_pa
     child = subprocess.Popen(
         command, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
         start_new_session=True,
-        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
+        # `kill`: started as a script's background job is, with SIGINT ignored
+        preexec_fn=lambda: signal.signal(
+            signal.SIGINT, signal.SIG_DFL if stop == "ctrl-c" else signal.SIG_IGN
+        ),
     )  # fmt: skip
     short = [root / "trials" / "duration=2" / f"seed-{s}" / "summary.json" for s in (0, 1)]
     long = [root / "trials" / "duration=600" / f"seed-{s}" for s in (0, 1)]

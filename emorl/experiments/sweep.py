@@ -303,8 +303,13 @@ def run_trials(
     Returns, per trial, {"condition", "seed", "folder", "summary"} or, when the trial
     failed, "error" instead of "summary"; a failure never escapes, so sweeps go on.
     """
+    import multiprocessing
+
     from emorl.experiments.run import run_batch
 
+    if multiprocessing.parent_process() is not None:  # a worker process of the sweep: a
+        signal.signal(signal.SIGINT, signal.default_int_handler)  # sweep started in the
+        # background inherits SIGINT ignored, and then could not stop its running trials
     try:
         errors = run_batch(
             [t.config for t in trials], [Path(t.folder) for t in trials], threads,
