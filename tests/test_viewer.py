@@ -915,7 +915,7 @@ def test_the_sweep_page_lists_the_claims_and_opens_their_trials(paper_sweep, bro
     try:
         first = next(iter(viewer.claims))
         assert first.startswith("1. Behaviour-based learning")
-        viewer.open_claim(first, "its b")
+        viewer.open_claim(first, "condition b")
         assert (viewer.trial.condition, viewer.trial.seed) == ("random", 0)
         assert viewer._condition.value == "random" and "emotion vs random" in viewer._notice.content
         with _viewer_page(browser, viewer) as page:

@@ -61,6 +61,8 @@ KEYS: dict[tuple[str, str | None], tuple[str, str]] = {
 STEP_OPTIONS nudge, play, or a jump (a kind of EVENT_KINDS, or any event). The arrows and
 W A S D Q E are viser's keyboard camera (a press would move the view too), so the
 timeline takes the video players' J K L."""
+CLAIM_SIDES = ("condition a", "condition b")
+"""The sweep page's buttons: open a claim's first or second condition."""
 TRAIL_RANGE = (0.0, 600.0, 5.0)
 """Trail slider: min, max, step (simulated seconds)."""
 WINDOW_RANGE = (5.0, 600.0, 5.0)
@@ -446,16 +448,16 @@ class ViewerApp:
             self.claims = {row["claim"]: claim for claim, row in judged}
             if self.claims:
                 self._claim = gui.add_dropdown("Claim", list(self.claims))
-                opens = gui.add_button_group("Open", ["its a", "its b"])
+                opens = gui.add_button_group("Open", list(CLAIM_SIDES))
                 opens.on_click(lambda event: self.open_claim(self._claim.value, event.target.value))
             curves = gui.add_button("Learning curves", icon=viser.Icon.CHART_LINE)
             curves.on_click(lambda event: self._show_curves(event.client))
 
-    def open_claim(self, claim: str, side: str = "its a") -> None:
-        """Show the first seed of a claim's condition a (or b), so its trials are one
-        dropdown away; the notice names the claim's comparison."""
+    def open_claim(self, claim: str, side: str = "condition a") -> None:
+        """Show the first seed of a claim's condition a (or b, `CLAIM_SIDES`), so its trials
+        are one dropdown away; the notice names the claim's comparison."""
         chosen = self.claims[claim]
-        condition = chosen.a if side == "its a" else chosen.b
+        condition = chosen.a if side == CLAIM_SIDES[0] else chosen.b
         seeds = self.target.seeds(condition)
         if not seeds:
             self._note(f"no trials of {condition}")
@@ -674,13 +676,15 @@ class ViewerApp:
             if not watcher.changed():
                 continue
             try:
-                thread_priority(idle=self.reload_at_idle)  # the heavy part: reading the rows
+                if self.reload_at_idle:  # the heavy part, reading the rows, at idle priority
+                    thread_priority(idle=True)
                 replay = load_replay(folder, model=(self.replay.model, self.replay.model_xml))
             except RunFolderError as error:
                 self._note(f"could not reload: {error}")
                 continue
             finally:  # never hold the lock at idle priority: the page would wait on it
-                thread_priority(idle=False)
+                if self.reload_at_idle:
+                    thread_priority(idle=False)
             with self._lock:
                 if generation != self._generation:
                     return
@@ -774,13 +778,13 @@ def export_html(
             serializer.insert_sleep(float(replay.time[after] - replay.time[before]))
             scene.show(int(after))
         title = f"{Path(trial.folder).name} · {replay.n} steps ({replay.n * replay.dt:.1f} s)"
-        html = export_page(serializer.as_html(), replay, title, frames, style.plots)
+        page = export_page(serializer.as_html(), replay, title, frames, style.plots)
     finally:
         with contextlib.redirect_stdout(io.StringIO()):
             server.stop()
     temp = out.with_name(f".{out.name}.{os.getpid()}.tmp")
     try:
-        temp.write_text(html, encoding="utf-8")
+        temp.write_text(page, encoding="utf-8")
         os.replace(temp, out)
     finally:
         temp.unlink(missing_ok=True)

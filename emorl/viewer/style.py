@@ -109,7 +109,8 @@ class PlotStyle:
     window_seconds: float = 60.0
     """Default span of simulated time the plots show (adjustable in the GUI)."""
     window_past: float = 0.75
-    """Fraction of the window before the cursor; the rest shows what comes next."""
+    """Fraction of the window before the cursor (to within half a page, as the window
+    pages); the rest shows what comes next."""
     max_points: int = 400
     """Points per series sent per refresh at most: plots are subsampled beyond this."""
     page_fraction: float = 0.125
