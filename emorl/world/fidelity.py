@@ -25,7 +25,7 @@ from typing import Any
 import mujoco as mj
 import numpy as np
 
-from emorl.world.khepera import Arena, KheperaPhysics, load_arena
+from emorl.world.khepera import Arena, NamedReadings, load_arena
 from emorl.world.robots import PhysicsName, make_robots
 from emorl.world.sensing import InfraRed, Light, LightModelName
 from emorl.world.task import Foraging, TaskConfig, world_random
@@ -483,7 +483,7 @@ def table() -> tuple[Check, ...]:
 # --- Placement: put a sensor where a check needs it ------------------------------------
 
 
-def body_frame(physics: KheperaPhysics | Robot) -> tuple[np.ndarray, np.ndarray]:
+def body_frame(physics: NamedReadings) -> tuple[np.ndarray, np.ndarray]:
     """The robot frame's world position (3,) and rotation matrix (3, 3), from its readings."""
     layout = physics.arena.layout
     rotation = np.zeros(9)
@@ -491,7 +491,7 @@ def body_frame(physics: KheperaPhysics | Robot) -> tuple[np.ndarray, np.ndarray]
     return np.asarray(layout.position(physics.rows)[0]), rotation.reshape(3, 3)
 
 
-def sensor_in_body(physics: KheperaPhysics | Robot, sensor: int) -> tuple[np.ndarray, np.ndarray]:
+def sensor_in_body(physics: NamedReadings, sensor: int) -> tuple[np.ndarray, np.ndarray]:
     """Position (2,) and unit axis (2,) of a sensor in the robot's frame, in the plane."""
     positions, axes = physics.sensor_frames()
     centre, rotation = body_frame(physics)
@@ -501,7 +501,7 @@ def sensor_in_body(physics: KheperaPhysics | Robot, sensor: int) -> tuple[np.nda
 
 
 def place_sensor(
-    physics: KheperaPhysics | Robot,
+    physics: NamedReadings,
     sensor: int,
     target: np.ndarray,
     distance: float,
@@ -552,13 +552,12 @@ class WallRun:
 # --- The rig: the real task, and the robot put where a manoeuvre needs it ---------------
 
 
-class Robot:
+class Robot(NamedReadings):
     """One robot of a physics backend under the task's rules, with the named readings of
     `KheperaPhysics`: what the manoeuvres drive and read, on either backend."""
 
     def __init__(self, config: TaskConfig, seed: int, physics: PhysicsName = "mujoco"):
         self.arena: Arena = load_arena(config.model or None)
-        self.layout = self.arena.layout
         self.dt = config.control_timestep
         substeps = config.substeps(self.arena.model.opt.timestep)
         self.world = make_robots(physics, self.arena, 1, substeps)
@@ -580,24 +579,6 @@ class Robot:
         """Put the robot at rest at a pose, its readings those of the backend's own sensors."""
         self.world.place(0, x, y, heading)
         self.world.sense()
-
-    def pose(self) -> np.ndarray:
-        """(3,) x, y (m) and heading (rad) of the robot in the world."""
-        position, heading = self.layout.position(self.rows)[0], self.layout.heading(self.rows)[0]
-        return np.append(position[:2], heading)
-
-    def sensor_frames(self) -> tuple[np.ndarray, np.ndarray]:
-        """World positions (8, 3) and unit axes (8, 3) of the eight sensors."""
-        positions, axes = self.layout.sensor_frames(self.rows)
-        return positions[0], axes[0]
-
-    def ir_ranges(self) -> np.ndarray:
-        """(8, K) IR ray distances in metres, -1 where a ray hits nothing."""
-        return self.layout.ir_ranges(self.rows)[0]
-
-    def ir_incidence(self) -> np.ndarray:
-        """(8, K) cosine of each IR ray's incidence on what it hits (0 where nothing)."""
-        return self.layout.ir_incidence(self.rows)[0]
 
 
 class Rig:

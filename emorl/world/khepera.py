@@ -743,7 +743,37 @@ def likely_cause(model: mj.MjModel) -> str:
 # --------------------------------------------------------------------------- dm_control
 
 
-class KheperaPhysics(mujoco.Physics):
+class NamedReadings:
+    """One robot's readings by name, from `rows` (1, nsensordata) and `arena`: what the
+    dm_control physics and the fidelity rig's robot of either backend both offer."""
+
+    arena: Arena
+    rows: np.ndarray
+
+    def ir_ranges(self) -> np.ndarray:
+        """(8, K) IR ray distances in metres, -1 where a ray hits nothing."""
+        return self.arena.layout.ir_ranges(self.rows)[0]
+
+    def ir_incidence(self) -> np.ndarray:
+        """(8, K) cosine of each IR ray's incidence on what it hits (0 where nothing)."""
+        return self.arena.layout.ir_incidence(self.rows)[0]
+
+    def wheel_speeds(self) -> np.ndarray:
+        """(2,) measured wheel speeds, left and right, in Khepera units (8 mm/s)."""
+        return self.arena.layout.wheel_speeds(self.rows)[0]
+
+    def pose(self) -> np.ndarray:
+        """(3,) x, y (m) and heading (rad) of the robot in the world."""
+        layout = self.arena.layout
+        return np.append(layout.position(self.rows)[0, :2], layout.heading(self.rows)[0])
+
+    def sensor_frames(self) -> tuple[np.ndarray, np.ndarray]:
+        """World positions (8, 3) and unit axes (8, 3) of the eight sensors."""
+        positions, axes = self.arena.layout.sensor_frames(self.rows)
+        return positions[0], axes[0]
+
+
+class KheperaPhysics(NamedReadings, mujoco.Physics):
     """dm_control's Physics of one robot in an arena, with the arena's named readings."""
 
     arena: Arena
@@ -760,31 +790,9 @@ class KheperaPhysics(mujoco.Physics):
         """(1, nsensordata) this robot's readings, as the batched rules take them."""
         return self.data.ptr.sensordata[None]
 
-    def ir_ranges(self) -> np.ndarray:
-        """(8, K) IR ray distances in metres, -1 where a ray hits nothing."""
-        return self.arena.layout.ir_ranges(self.rows)[0]
-
-    def wheel_speeds(self) -> np.ndarray:
-        """(2,) measured wheel speeds, left and right, in Khepera units (8 mm/s)."""
-        return self.arena.layout.wheel_speeds(self.rows)[0]
-
-    def pose(self) -> np.ndarray:
-        """(3,) x, y (m) and heading (rad) of the robot in the world."""
-        layout = self.arena.layout
-        return np.append(layout.position(self.rows)[0, :2], layout.heading(self.rows)[0])
-
-    def sensor_frames(self) -> tuple[np.ndarray, np.ndarray]:
-        """World positions (8, 3) and unit axes (8, 3) of the eight sensors."""
-        positions, axes = self.arena.layout.sensor_frames(self.rows)
-        return positions[0], axes[0]
-
     def place_robot(self, x: float, y: float, heading: float) -> None:
         """Put the robot at rest at a pose on the floor."""
         place(self.model.ptr, self.arena.layout, self.data.ptr, x, y, heading)
-
-    def ir_incidence(self) -> np.ndarray:
-        """(8, K) cosine of each IR ray's incidence on what it hits (0 where nothing)."""
-        return self.arena.layout.ir_incidence(self.rows)[0]
 
     @property
     def lit(self) -> np.ndarray:
