@@ -91,6 +91,11 @@ MATCHED_INTERVAL = {"paper": 3.66, "timed": 2.74}
 half (982 and 1313 decisions an hour): the interval trigger that makes as many decisions."""
 
 
+REFERENCES = ("random", "arbiter", "avoid-only", "seek-only", "wall-only")
+"""The claims preset's references: no learning, so every claim's learner is measured
+against them (random selection, the hand-written arbiter, each behaviour alone)."""
+
+
 def _claims() -> dict[str, dict[str, Any]]:
     """Per learner, the conditions of the six claims; then the references."""
     out: dict[str, dict[str, Any]] = {}
@@ -111,7 +116,7 @@ def _claims() -> dict[str, dict[str, Any]]:
             **timed,
             "mind.controller.interval": MATCHED_INTERVAL[learner],
         }
-    for name in ("random", "arbiter", "avoid-only", "seek-only", "wall-only"):
+    for name in REFERENCES:
         out[name] = PAPER[name]
     for name in out:  # only the learners' own trials keep a rollout: claim 6 replays them
         if name not in LEARNERS:

@@ -23,7 +23,14 @@ from emorl.experiments import records, stats
 from emorl.experiments.figures import save
 from emorl.experiments.folders import FIGURES_DIR as FIGURES
 from emorl.experiments.folders import REPORT_HTML, REPORT_MD, ROLLOUT_FILE
-from emorl.experiments.presets import INTERVALS, KNOBS, LEARNERS, SENSITIVITY, knob_condition
+from emorl.experiments.presets import (
+    INTERVALS,
+    KNOBS,
+    LEARNERS,
+    REFERENCES,
+    SENSITIVITY,
+    knob_condition,
+)
 from emorl.experiments.results import METRICS, load_results, summary_problem, trial_folder
 from emorl.experiments.summary import HOUR
 from emorl.mind.emotions import MOODS
@@ -314,7 +321,6 @@ CURVE_METRICS = ("eaten_per_hour", "hungry_fraction", "deaths_per_hour")
 """The protocol's primary metrics and deaths: the learning curves' rows."""
 CURVES_PER_PANEL = 6
 """Conditions per panel of the learning curves: more lines than this do not read."""
-REFERENCES = ("random", "arbiter", "avoid-only", "seek-only", "wall-only")
 
 
 def curve_groups(conditions: list[str]) -> dict[str, list[str]]:
