@@ -18,9 +18,11 @@ Placing a robot (a reset, a respawn after a death) is computed in C on the robot
 which gives its rows at once; the pose reaches the warp data before the next step, every
 placement of a step in one transfer.
 
-The rules and the mind still run on the host's numpy arrays, so each control step copies the
-(B, nsensordata) readings off the device: correct on any device, not yet the GPU's speed
-(issue: the rules and the mind in torch on the device).
+The commands go in and the states are checked for blow-ups through torch views of warp's
+arrays (`wp.to_torch`, no copies of the arrays). The rules and the mind still run on the
+host's numpy arrays, so each control step copies the (B, nsensordata) readings off the
+device: correct on any device, not yet the GPU's speed (the next step, in docs/engine.md:
+the rules and the mind in torch on the device).
 """
 
 from __future__ import annotations
@@ -30,6 +32,7 @@ from collections.abc import Sequence
 
 import mujoco as mj
 import numpy as np
+import torch
 
 from emorl.world.khepera import Arena, lamps_active, likely_cause, place
 from emorl.world.variation import Body, apply_body
@@ -127,6 +130,11 @@ class WarpRobots:
         if randomised:
             self._set_bodies(randomised)
         self._sensor_off = int(mjw.DisableBit.SENSOR)
+        # Torch views of warp's arrays (no copies): the commands go in, the state is checked
+        # in place on the device.
+        self._ctrl, self._qpos, self._qvel = (
+            wp.to_torch(a) for a in (self.data.ctrl, self.data.qpos, self.data.qvel)
+        )
         self.rows = np.repeat(self._scratch.sensordata[None], n, axis=0)
         """(B, nsensordata) each robot's readings after the last step or placement."""
         self.failed: list[str | None] = [None] * n
@@ -196,9 +204,9 @@ class WarpRobots:
         mask[robots] = True
         with wp.ScopedDevice(self.device):
             mjw.reset_data_keyframe(self.model, self.data, self._keyframes(mask))
-            qpos = self.data.qpos.numpy()
-            qpos[robots] = np.array([self._pending[b] for b in robots])
-            self.data.qpos.assign(qpos)
+            on = {"device": self._qpos.device}
+            poses = torch.as_tensor(np.array([self._pending[b] for b in robots]), **on)
+            self._qpos[torch.as_tensor(robots, **on)] = poses.to(self._qpos.dtype)
         self._pending.clear()
 
     def _keyframes(self, mask: np.ndarray):
@@ -212,9 +220,9 @@ class WarpRobots:
         self._apply_placements()
         commands = np.where(self.alive[:, None], commands, 0.0)
         with wp.ScopedDevice(self.device):
-            ctrl = d.ctrl.numpy()
-            ctrl[:, :2] = commands
-            d.ctrl.assign(ctrl)
+            self._ctrl[:, :2] = torch.as_tensor(  # the commands: one copy in
+                commands, dtype=self._ctrl.dtype, device=self._ctrl.device
+            )
             flags = m.opt.disableflags
             m.opt.disableflags = flags | self._sensor_off
             for _ in range(self.substeps - 1):
@@ -225,9 +233,8 @@ class WarpRobots:
             mjw.sensor_pos(m, d)
             mjw.fwd_velocity(m, d)
             mjw.sensor_vel(m, d)
-            rows = d.sensordata.numpy().astype(np.float64)
-            qpos, qvel = d.qpos.numpy(), d.qvel.numpy()
-        bad = self.alive & ~(self._finite(qpos) & self._finite(qvel))
+            rows = d.sensordata.numpy().astype(np.float64)  # the readings: one copy out
+            bad = self.alive & ~(self._finite(self._qpos) & self._finite(self._qvel))
         for b in np.flatnonzero(bad):
             seconds = float(d.time.numpy()[b])
             self.stop(
@@ -238,5 +245,7 @@ class WarpRobots:
         self.rows = np.where(self.alive[:, None], rows, self.rows)
 
     @staticmethod
-    def _finite(state: np.ndarray) -> np.ndarray:
-        return np.all(np.isfinite(state) & (np.abs(state) < HUGE_STATE), axis=1)
+    def _finite(state) -> np.ndarray:
+        """(B,) whether each world's state is finite and not huge, reduced on the device."""
+        ok = torch.all(torch.isfinite(state) & (torch.abs(state) < HUGE_STATE), dim=1)
+        return ok.cpu().numpy()
