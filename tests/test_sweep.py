@@ -255,8 +255,9 @@ def test_ctrl_c_stops_a_process_sweep_in_one_line_and_keeps_what_finished(tmp_pa
 
     root = tmp_path / "sweep"
     command = [sys.executable, "-m", "emorl.cli", "sweep", "--out", str(root), "--grid",
-               "duration=2,600", "--set", "record=false", "figures=false", "--seeds", "2",
+               "duration=2,600", "--set", "record=false", "figures=false", "--seeds", "3",
                "--workers", "2", "--batch-size", "1", "--no-progress", "--no-report"]  # fmt: skip
+    # 6 batches on 2 workers: when it is stopped, a long one is queued behind the running
     child = subprocess.Popen(
         command, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
         start_new_session=True,
@@ -265,8 +266,8 @@ def test_ctrl_c_stops_a_process_sweep_in_one_line_and_keeps_what_finished(tmp_pa
             signal.SIGINT, signal.SIG_DFL if stop == "ctrl-c" else signal.SIG_IGN
         ),
     )  # fmt: skip
-    short = [root / "trials" / "duration=2" / f"seed-{s}" / "summary.json" for s in (0, 1)]
-    long = [root / "trials" / "duration=600" / f"seed-{s}" for s in (0, 1)]
+    short = [root / "trials" / "duration=2" / f"seed-{s}" / "summary.json" for s in (0, 1, 2)]
+    long = [root / "trials" / "duration=600" / f"seed-{s}" for s in (0,)]
     deadline = time.time() + 120
     while time.time() < deadline and not (
         all(p.exists() for p in short) and all((f / "status.json").exists() for f in long)
@@ -280,7 +281,7 @@ def test_ctrl_c_stops_a_process_sweep_in_one_line_and_keeps_what_finished(tmp_pa
         os.killpg(child.pid, signal.SIGINT)
     else:
         os.kill(child.pid, signal.SIGTERM)
-    _, stderr = child.communicate(timeout=120)
+    _, stderr = child.communicate(timeout=60)  # the queued 600 s trials never start
     deadline = time.time() + 30
     while time.time() < deadline and any(Path(f"/proc/{w}").exists() for w in workers):
         time.sleep(0.2)
@@ -293,6 +294,8 @@ def test_ctrl_c_stops_a_process_sweep_in_one_line_and_keeps_what_finished(tmp_pa
     for folder in long:
         status = records.read_status(folder)
         assert status["state"] == "failed" and "interrupted at t = " in status["error"]
+    queued = root / "trials" / "duration=600" / "seed-2"
+    assert not records.run_is_finished(queued)  # it never ran to its end
 
 
 def test_record_seeds_keep_only_their_rollouts_in_one_shared_batch(tmp_path):

@@ -307,9 +307,10 @@ def run_trials(
 
     from emorl.experiments.run import run_batch
 
-    if multiprocessing.parent_process() is not None:  # a worker process of the sweep: a
-        signal.signal(signal.SIGINT, signal.default_int_handler)  # sweep started in the
-        # background inherits SIGINT ignored, and then could not stop its running trials
+    if multiprocessing.parent_process() is not None:  # a worker process of the sweep
+        if _STOPPED.is_set():  # told to stop: the batches queued behind it do not start
+            return [_stopped(t) for t in trials]
+        signal.signal(signal.SIGINT, _stop_worker)
     try:
         errors = run_batch(
             [t.config for t in trials], [Path(t.folder) for t in trials], threads,
@@ -328,6 +329,25 @@ def run_trials(
         out.append({"condition": trial.condition, "seed": trial.seed, "folder": trial.folder,
                     "summary": summary})  # fmt: skip
     return out
+
+
+_STOPPED = threading.Event()
+"""Set in a worker process once it was told to stop (Ctrl-C, or the sweep's SIGTERM)."""
+
+
+def _stop_worker(signum, frame) -> None:
+    """A worker's SIGINT: stop the running batch as Ctrl-C does (its trials keep their rows
+    and say where they stopped), and start no other. Installed by the worker itself: a
+    sweep started as a background job inherits SIGINT ignored."""
+    _STOPPED.set()
+    raise KeyboardInterrupt
+
+
+def _stopped(trial: Trial) -> dict[str, Any]:
+    """A trial of a batch that never started because the sweep was stopped (its folder is
+    left as it was: a rerun runs it)."""
+    return {"condition": trial.condition, "seed": trial.seed, "folder": trial.folder,
+            "error": "not run: the sweep was stopped before its batch started"}  # fmt: skip
 
 
 def run_trial(trial: Trial) -> dict[str, Any]:
@@ -439,6 +459,10 @@ def _processes(work, threads: int, workers: int, progress) -> Iterator[list[dict
                     progress(queue.get())
                 for future in done:
                     yield future.result()
+        except BaseException:  # stopped: the batches not started yet never start
+            for future in pending:
+                future.cancel()
+            raise
         finally:
             if previous is not None:
                 signal.signal(signal.SIGTERM, previous)
