@@ -11,6 +11,15 @@ from emorl.experiments import folders, records
 from emorl.experiments.report import CLAIMS, ReportConfig, collect, gather, judge, report
 
 
+def tiny_sweep(out: Path, seeds: int, *settings: str) -> Path:
+    """A real sweep of learned against random selection, serial, without its report."""
+    from emorl.experiments.sweep import SweepConfig, sweep
+
+    grid = ("mind.controller.selection=learned,random",)
+    return sweep(SweepConfig(out=str(out), grid=grid, set=settings, seeds=seeds,
+                             backend="serial", progress=False, report=False))  # fmt: skip
+
+
 def known_sweep(tmp_path, values: dict[str, list[float]]):
     """A sweep folder whose trials' summaries hold the given deaths per hour."""
     root = tmp_path / "sweep"
@@ -87,14 +96,8 @@ def test_corrupt_trials_are_reported_as_broken_and_the_report_goes_on(tmp_path):
     import pytest
 
     from emorl.cli import main
-    from emorl.experiments.sweep import SweepConfig, sweep
 
-    spec = SweepConfig(
-        out=str(tmp_path / "sweep"), grid=("mind.controller.selection=learned,random",),
-        set=("duration=4", "figures=false", "record=false"), seeds=2, backend="serial",
-        progress=False, report=False,
-    )  # fmt: skip
-    root = sweep(spec)
+    root = tiny_sweep(tmp_path / "sweep", 2, "duration=4", "figures=false", "record=false")
     trials = sorted(root.glob("trials/*/seed-*"))
     corrupt = ["{}", '{"deaths_per_hour": "x"}', "not json"]
     for folder, text in zip(trials, corrupt, strict=False):
@@ -252,14 +255,8 @@ def test_the_sensitivity_study_runs_and_draws_each_metric_against_each_knob(tmp_
 
 def test_the_data_file_rebuilds_the_sweeps_report_byte_for_byte(tmp_path):
     from emorl.cli import main
-    from emorl.experiments.sweep import SweepConfig, sweep
 
-    spec = SweepConfig(
-        out=str(tmp_path / "tiny"), grid=("mind.controller.selection=learned,random",),
-        set=("duration=8", "figures=false", "curve_window=2"), seeds=3, backend="serial",
-        progress=False, report=False,
-    )  # fmt: skip
-    root = sweep(spec)
+    root = tiny_sweep(tmp_path / "tiny", 3, "duration=8", "figures=false", "curve_window=2")
     data = tmp_path / "data" / "tiny.json"
     main(["report", str(root), "--out", str(tmp_path / "from-sweep"), "--data", str(data)])
     main(["report", str(data), "--out", str(tmp_path / "from-data")])
