@@ -28,15 +28,17 @@ DESCRIPTION = (
 class ReportOptions:
     """The claims report (Markdown, HTML, figures) of a sweep folder or its data file."""
 
-    sweep: tyro.conf.Positional[Path]
+    sweep: tyro.conf.Positional[tuple[Path, ...]]
     """A sweep folder (written by emorl sweep), or a data file written by --data: the same
-    report, byte for byte, without the sweep's folders."""
+    report, byte for byte, without the sweep's folders. Several: the parts of one sweep run
+    by seed range (--first-seed), merged."""
     out: Path | None = None
     """Folder for report.md, report.html and the figures; default: the sweep folder (the
-    data file's folder)."""
+    first data file's folder)."""
     data: Path | None = None
     """Also write the sweep's compact data file here (every trial's summary, the failed
-    trials, claim 6's counts on the recorded ones), from which the report rebuilds."""
+    trials, claim 6's counts on the recorded ones), from which the report rebuilds; of
+    several parts, their merge."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -109,23 +111,29 @@ def sweep_command(spec: Any) -> None:
 
 def report_command(options: ReportOptions) -> None:
     from emorl.experiments import folders
-    from emorl.experiments.report import ReportConfig, gather, report, write_data
+    from emorl.experiments.report import ReportConfig, gather_parts, report, write_data
 
-    source = options.sweep
-    if not source.is_file() and not (source / folders.SWEEP_FILE).is_file():
-        raise ValueError(
-            f"{source}: not a sweep folder (no sweep.json) nor a report data file; run emorl"
-            " sweep first"
-        )
+    sources = list(dict.fromkeys(options.sweep))
+    if not sources:
+        raise ValueError("no sweep given: name a sweep folder or a report data file")
+    for source in sources:
+        if not source.is_file() and not (source / folders.SWEEP_FILE).is_file():
+            raise ValueError(
+                f"{source}: not a sweep folder (no sweep.json) nor a report data file; run"
+                " emorl sweep first"
+            )
     if options.data is not None:
-        if source.is_file():
-            raise ValueError(f"--data {options.data}: {source} is already a data file")
+        if len(sources) == 1 and sources[0].is_file():
+            raise ValueError(f"--data {options.data}: {sources[0]} is already a data file")
         if options.data.exists() and not options.data.is_file():
             raise ValueError(f"--data {options.data}: exists and is not a file; name a file")
-        evidence = gather(source, ReportConfig())
-        command = f"emorl report {source.name} --data {options.data.name}"
+        if options.data.resolve() in {s.resolve() for s in sources}:
+            raise ValueError(f"--data {options.data}: is one of the parts; name a new file")
+        evidence = gather_parts(sources, ReportConfig())
+        named = " ".join(s.name for s in sources)
+        command = f"emorl report {named} --data {options.data.name}"
         print(f"data: {write_data(evidence, options.data, command, ReportConfig())}")
-    print(f"report: {report(source, options.out)}")
+    print(f"report: {report(sources, options.out)}")
 
 
 def figures_command(options: FiguresOptions) -> None:

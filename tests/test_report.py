@@ -293,3 +293,25 @@ def test_a_file_that_is_not_report_data_gets_one_line(tmp_path):
     text = str(stop.value.code)
     assert "not a report data file" in text and "\n" not in text
     assert json.loads(mine.read_text()) == {"trials": [1, 2]}
+
+
+def test_merged_parts_keep_claim_6_counts_in_seed_order_and_refuse_unnamed_ones(tmp_path):
+    from emorl.experiments.report import Evidence, gather_parts, write_data
+
+    def counts(seed: int) -> dict[str, float]:
+        return {"seed": seed, "changes_with": 1.0 + seed, "changes_without": 9.0,
+                "direct_with": 0.0, "direct_without": 2.0}  # fmt: skip
+
+    cfg = ReportConfig()
+    late = Evidence("claims", [], {"paper": [counts(3), counts(2)]}, ("b",))
+    early = Evidence("claims", [], {"paper": [counts(0)], "timed": [counts(1)]}, ("a",))
+    paths = [
+        write_data(e, tmp_path / f"{i}.json", "test", cfg) for i, e in enumerate((late, early))
+    ]
+    merged = gather_parts(paths, cfg)
+    assert [c["seed"] for c in merged.traces["paper"]] == [0, 2, 3]
+    assert merged.name == "claims" and merged.kernels == ("a", "b")
+    older = {k: v for k, v in counts(5).items() if k != "seed"}  # written before parts
+    unnamed = write_data(Evidence("old", [], {"paper": [older]}), tmp_path / "o.json", "", cfg)
+    with pytest.raises(records.RunFolderError, match="do not name their seeds"):
+        gather_parts([paths[0], unnamed], cfg)

@@ -114,6 +114,8 @@ def test_a_failing_trial_is_recorded_and_the_sweep_goes_on(tmp_path):
         (["--grid", "duration=5,6", "--set", "duration=7"], "both a condition's field and"),
         (["--grid", "duration=5,6", "--backend", "ray"], "pass --ray-local to accept"),
         (["--grid", "duration=5", "--seeds", "2", "--record-seeds", "2"], "seed 2 is not one of"),
+        (["--grid", "duration=5", "--first-seed", "3", "--record-seeds", "0"], "seeds 3 .. 12"),
+        (["--grid", "duration=5", "--first-seed", "-1"], "--first-seed -1: must be an integer"),
     ],
 )
 def test_bad_sweep_specs_get_one_line_errors_before_any_trial(tmp_path, args, message):
@@ -324,3 +326,33 @@ def test_a_trial_finished_before_a_config_field_existed_is_not_rerun(tmp_path):
     tree["duration"] = 7.0  # a changed value is still a changed trial
     config.write_text(json.dumps(tree))
     assert finished_result(plan(spec)[0]) is None
+
+
+def test_a_sweep_run_in_parts_by_seed_range_reports_as_the_whole_sweep(tmp_path):
+    """Seeds 0-2 in one sweep, or 0-1 and 2 in two (two machines): the merged parts' data
+    give the whole sweep's report byte for byte, and no trial may be in two parts."""
+    changes = dict(set=("duration=6", "figures=false", "curve_window=2"), backend="serial")
+    whole = sweep(tiny(tmp_path / "whole", "tiny", seeds=3, **changes))
+    first = sweep(tiny(tmp_path / "first", "tiny", seeds=2, **changes))
+    last = sweep(tiny(tmp_path / "last", "tiny", seeds=1, first_seed=2, **changes))
+    assert [t.seed for t in plan(tiny(tmp_path, "x", seeds=2, first_seed=5))] == [5, 6] * 2
+    assert summaries(last) == {k: v for k, v in summaries(whole).items() if k[1] == 2}
+    parts = []
+    for root in (first, last):
+        parts.append(root.parent / "tiny.json")
+        main(["report", str(root), "--data", str(parts[-1]), "--out", str(root.parent / "r")])
+    merged = tmp_path / "merged.json"
+    main(["report", *map(str, parts), "--data", str(merged), "--out", str(tmp_path / "m")])
+    main(["report", str(whole), "--out", str(tmp_path / "w")])
+    main(["report", str(merged), "--out", str(tmp_path / "d")])
+    for name in ("report.md", "report.html"):
+        expected = (tmp_path / "w" / name).read_bytes()
+        assert (tmp_path / "m" / name).read_bytes() == expected
+        assert (tmp_path / "d" / name).read_bytes() == expected
+    assert "Every trial ran on numeric kernels" in (tmp_path / "w" / "report.md").read_text()
+    before = merged.read_bytes()
+    with pytest.raises(SystemExit) as stop:
+        main(["report", str(parts[0]), str(merged), "--out", str(tmp_path / "twice")])
+    text = str(stop.value.code)
+    assert "seed 0 is also in" in text and "--first-seed" in text and "\n" not in text
+    assert merged.read_bytes() == before

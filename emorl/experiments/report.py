@@ -10,8 +10,10 @@ are fixed here, before any data is seen, and printed with the results.
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import html
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
@@ -22,7 +24,7 @@ from scipy import stats as sps
 from emorl.experiments import records, stats
 from emorl.experiments.figures import save
 from emorl.experiments.folders import FIGURES_DIR as FIGURES
-from emorl.experiments.folders import REPORT_HTML, REPORT_MD, ROLLOUT_FILE
+from emorl.experiments.folders import METADATA_FILE, REPORT_HTML, REPORT_MD, ROLLOUT_FILE
 from emorl.experiments.presets import (
     INTERVALS,
     KNOBS,
@@ -534,7 +536,11 @@ class Evidence:
     trials: list[dict[str, Any]]
     """Per trial in the sweep's order: condition, seed, and its summary or its error."""
     traces: dict[str, list[dict[str, float]]]
-    """Per learner condition, claim 6's four counts on each of its recorded trials."""
+    """Per learner condition, claim 6's four counts on each of its recorded trials (and,
+    in data files written since parts could be merged, its seed)."""
+    kernels: tuple[str, ...] = ()
+    """The numeric-kernel fingerprints (`emorl.experiments.kernels`) of the machines that
+    ran the finished trials; empty where not known (data files written before)."""
 
 
 def gather(source: Path, cfg: ReportConfig = ReportConfig(), replay: bool = True) -> Evidence:
@@ -548,13 +554,55 @@ def gather(source: Path, cfg: ReportConfig = ReportConfig(), replay: bool = True
     trials = load_results(source)
     if not replay:
         return Evidence(source.name, trials, {})
-    finished = [(r["condition"], trial_folder(source, r)) for r in trials if "summary" in r]
+    finished = [(r, trial_folder(source, r)) for r in trials if "summary" in r]
+    kernels = set()
+    for _, folder in finished:  # a trial written before metadata named its kernels: none
+        with contextlib.suppress(records.RunFolderError, KeyError, TypeError):
+            kernels.add(records.read_json(folder / METADATA_FILE)["numeric_kernels"])
     traces = {}
     for condition in TRACE_CONDITIONS:
-        recorded = [f for c, f in finished if c == condition and (f / ROLLOUT_FILE).is_file()]
+        recorded = [(r["seed"], f) for r, f in finished
+                    if r["condition"] == condition and (f / ROLLOUT_FILE).is_file()]  # fmt: skip
         if len(recorded) >= 2:
-            traces[condition] = traces_inertia(recorded, cfg.settled_fraction)
-    return Evidence(source.name, trials, traces)
+            counts = traces_inertia([f for _, f in recorded], cfg.settled_fraction)
+            seeds = [seed for seed, _ in recorded]
+            traces[condition] = [{"seed": seed, **c} for seed, c in zip(seeds, counts, strict=True)]
+    return Evidence(source.name, trials, traces, tuple(sorted(kernels)))
+
+
+def gather_parts(sources: list[Path], cfg: ReportConfig = ReportConfig()) -> Evidence:
+    """The evidence of one sweep, or of a sweep run in parts by seed range
+    (`emorl sweep --first-seed`): each part's data file merged into one, every condition's
+    trials and claim 6's counts in seed order. A trial in two parts is refused."""
+    if len(sources) == 1:
+        return gather(sources[0], cfg)
+    parts = [gather(Path(source), cfg) for source in sources]
+    seen: dict[tuple[str, int], Path] = {}
+    by_condition: dict[str, list[dict[str, Any]]] = {}
+    traces: dict[str, list[dict[str, float]]] = {}
+    for source, part in zip(sources, parts, strict=True):
+        for item in part.trials:
+            key = (item["condition"], int(item["seed"]))
+            if key in seen:
+                raise records.RunFolderError(
+                    f"{source}: {key[0]} seed {key[1]} is also in {seen[key]}; merge parts"
+                    " that ran different seeds (emorl sweep --first-seed)"
+                )
+            seen[key] = Path(source)
+            by_condition.setdefault(item["condition"], []).append(item)
+        for condition, counts in part.traces.items():
+            if counts and not all("seed" in c for c in counts):
+                raise records.RunFolderError(
+                    f"{source}: its claim 6 counts do not name their seeds, so they cannot"
+                    " be merged; write its data file again with emorl report --data"
+                )
+            traces.setdefault(condition, []).extend(counts)
+    trials = [item for items in by_condition.values()
+              for item in sorted(items, key=lambda i: int(i["seed"]))]  # fmt: skip
+    traces = {c: sorted(v, key=lambda t: int(t["seed"])) for c, v in traces.items()}
+    names = list(dict.fromkeys(part.name for part in parts))
+    kernels = sorted({k for part in parts for k in part.kernels})
+    return Evidence(" + ".join(names), trials, traces, tuple(kernels))
 
 
 def write_data(evidence: Evidence, path: Path, command: str, cfg: ReportConfig) -> Path:
@@ -568,7 +616,7 @@ def write_data(evidence: Evidence, path: Path, command: str, cfg: ReportConfig) 
               for item in evidence.trials if "summary" not in item]  # fmt: skip
     data = {"format": DATA_FORMAT, "name": evidence.name, "command": command,
             "settled_fraction": cfg.settled_fraction, "trials": trials, "failed": failed,
-            "traces": evidence.traces}  # fmt: skip
+            "traces": evidence.traces, "numeric_kernels": list(evidence.kernels)}  # fmt: skip
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     records.write_json(path, data)
@@ -598,16 +646,32 @@ def read_data(path: Path, cfg: ReportConfig) -> Evidence:
             items.append({**item, "summary": summary} if problem is None
                          else {**item, "error": f"broken trial: {problem}"})  # fmt: skip
     items += [dict(f) for f in data.get("failed", [])]
-    return Evidence(str(data.get("name", path.stem)), items, dict(data.get("traces", {})))
+    kernels = tuple(data.get("numeric_kernels", ()))
+    name = str(data.get("name", path.stem))
+    return Evidence(name, items, dict(data.get("traces", {})), kernels)
 
 
-def report(source: Path, out: Path | None = None, cfg: ReportConfig = ReportConfig()) -> Path:
-    """Write report.md, report.html and figures for a sweep folder or a data file (`gather`);
-    returns report.md. Without `out`, beside the data: in the sweep folder, or the data
-    file's folder."""
-    source = Path(source)
-    out = Path(out) if out else (source.parent if source.is_file() else source)
-    evidence = gather(source, cfg)
+def _kernels_note(kernels: tuple[str, ...]) -> str:
+    """The header's sentence on the machines the trials ran on, where the data says."""
+    if not kernels:
+        return ""
+    if len(kernels) == 1:
+        return f" Every trial ran on numeric kernels {kernels[0]}."
+    return (f" The trials ran on machines of {len(kernels)} numeric kernels "
+            f"({', '.join(kernels)}): a seed's trial would differ in its bits, not its "
+            "statistics, on another (docs/engine.md).")  # fmt: skip
+
+
+def report(
+    source: Path | Sequence[Path], out: Path | None = None, cfg: ReportConfig = ReportConfig()
+) -> Path:
+    """Write report.md, report.html and figures for a sweep folder, a data file, or the data
+    files of a sweep's parts (`gather_parts`); returns report.md. Without `out`, beside the
+    data: in the sweep folder, or the (first) data file's folder."""
+    sources = [Path(source)] if isinstance(source, str | Path) else [Path(s) for s in source]
+    first = sources[0]
+    out = Path(out) if out else (first.parent if first.is_file() else first)
+    evidence = gather_parts(sources, cfg)
     data, failed = collect(evidence.trials, cfg)
     judged = judge_claims(data, failed, cfg)
     rows = [row for _, row in judged]
@@ -634,7 +698,7 @@ def report(source: Path, out: Path | None = None, cfg: ReportConfig = ReportConf
            f"and {cfg.deaths_margin:g} deaths/h; alpha = {cfg.alpha:g}, with Holm's "
            "correction across each learner's claims; a permutation test of the same "
            "hypothesis as a robustness column. A claim that does not reproduce is reported "
-           "as such.", ""]  # fmt: skip
+           "as such." + _kernels_note(evidence.kernels), ""]  # fmt: skip
     if rows:
         md += ["## Claims", ""] + _md_table(rows, COLUMNS, HEADERS) + [""]
         md += ["Why each verdict:", ""] + [f"- {r['claim']}: {r['why']}" for r in rows] + [""]

@@ -60,7 +60,11 @@ class SweepConfig:
     """FIELD=VALUE settings applied to every trial, over the preset's own values
     (e.g. duration=3600 for longer paper trials)."""
     seeds: int = 10
-    """Seeds per condition (0..seeds-1)."""
+    """Seeds per condition (first_seed .. first_seed + seeds - 1)."""
+    first_seed: int = 0
+    """The first seed of each condition. A sweep too long for one machine runs in parts
+    by seed range (`--first-seed 5 --seeds 5`, ...), and `emorl report` merges the parts'
+    data files into one report: a trial is the same whatever else its batch holds."""
     backend: Backend = "process"
     """'process' (local processes), 'serial' (one after another, in this process) or 'ray'."""
     workers: int = 0
@@ -107,11 +111,14 @@ class SweepConfig:
                 f"batch_size = {self.batch_size}: need at least 1 trial per batch, or 0 for"
                 " the backend's default"
             )
-        outside = [seed for seed in self.record_seeds if not 0 <= seed < self.seeds]
+        if self.first_seed < 0:
+            raise ValueError(f"first_seed = {self.first_seed}: must be an integer >= 0")
+        outside = [seed for seed in self.record_seeds if seed not in self.seed_range]
         if outside:
+            last = self.seed_range[-1]
             raise ValueError(
-                f"record_seeds: seed {outside[0]} is not one of this sweep's seeds 0 .."
-                f" {self.seeds - 1}; give seeds below --seeds"
+                f"record_seeds: seed {outside[0]} is not one of this sweep's seeds"
+                f" {self.first_seed} .. {last}; give seeds in that range"
             )
         if self.threads < 1:
             raise ValueError(f"threads = {self.threads}: need at least 1 physics thread")
@@ -121,6 +128,11 @@ class SweepConfig:
                 " every network interface with no authentication: pass --ray-local to accept"
                 " that on a trusted network, or use --backend process"
             )
+
+    @property
+    def seed_range(self) -> range:
+        """Each condition's seeds."""
+        return range(self.first_seed, self.first_seed + self.seeds)
 
     @property
     def robots_per_batch(self) -> int:
@@ -160,7 +172,7 @@ LOOPBACK = "127.0.0.1"
 """Where a local Ray is asked to listen (it still opens some ports on every interface)."""
 
 SWEEP_OWNED = {
-    "seed": "the sweep gives each condition seeds 0 .. --seeds - 1",
+    "seed": "the sweep gives each condition the seeds --first-seed .. + --seeds - 1",
     "out": "the sweep puts each trial in its own folder under --out",
     "overwrite": "the sweep decides which trials to rerun (unfinished ones)",
     "progress": "the sweep shows one progress bar for all its trials",
@@ -258,7 +270,7 @@ def plan(spec: SweepConfig) -> list[Trial]:
                 f"{both[0]} is both a condition's field and a --set; give it in one of them"
             )
         safe = folder_name(name)
-        for seed in range(spec.seeds):
+        for seed in spec.seed_range:
             folder = root / folders.TRIALS_DIR / safe / f"seed-{seed}"
             kept = not spec.record_seeds or seed in spec.record_seeds
             trial_changes = {
