@@ -25,7 +25,7 @@ from emorl.experiments.config import RunConfig, replace
 from emorl.experiments.records import RolloutWriter, RunFolderError, create_run_folder
 from emorl.experiments.run import run
 from emorl.viewer import launch_background
-from emorl.viewer.app import ViewerApp, ViewerStyle, export_html, serve
+from emorl.viewer.app import View, ViewerApp, ViewerStyle, export_html, serve
 from emorl.viewer.cli import main as cli_main
 from emorl.viewer.data import EVENT_KINDS, next_event, open_target
 from emorl.viewer.live import wait_for_rows
@@ -104,11 +104,64 @@ def run_folder(sweep: Path) -> Path:
     return sweep / "learned-1"
 
 
+class ProtocolPage:
+    """A page as viser's client opens one (its websocket, then its first camera report,
+    after which viser counts it as connected), without drawing: a real connection, for
+    the tests that drive a view through its methods rather than through chromium."""
+
+    def __init__(self, url: str):
+        import msgspec
+        import viser
+        from viser._messages import ViewerCameraMessage
+        from websockets.sync.client import connect
+
+        protocol = f"viser-v{viser.__version__}"
+        self.socket = connect(url.replace("http", "ws"), subprotocols=[protocol], max_size=None)
+        camera = ViewerCameraMessage(wxyz=(1.0, 0.0, 0.0, 0.0), position=(0.0, 0.0, 1.0),
+                                     fov=1.0, near=0.01, far=100.0, image_height=600,
+                                     image_width=800, look_at=(0.0, 0.0, 0.0),
+                                     up_direction=(0.0, 0.0, 1.0))  # fmt: skip
+        self.socket.send(msgspec.msgpack.encode(camera.as_serializable_dict()))
+        self._reader = threading.Thread(target=self._drain, daemon=True)
+        self._reader.start()
+
+    def _drain(self) -> None:
+        """Read what the server sends, as a page would, so that it never waits on us."""
+        with contextlib.suppress(Exception):
+            while True:
+                self.socket.recv()
+
+    def close(self) -> None:
+        self.socket.close()
+
+
 @pytest.fixture()
-def app(run_folder: Path):
-    viewer = serve(run_folder, port=0)
-    yield viewer
-    viewer.close()
+def viewer(run_folder: Path):
+    served = serve(run_folder, port=0)
+    yield served
+    served.close()
+
+
+@pytest.fixture()
+def app(viewer: ViewerApp):
+    """The view of one page (a `ProtocolPage`) on the run folder."""
+    page = ProtocolPage(viewer.url)
+    yield viewer.view(timeout=LOAD_TIMEOUT_MS / 1000)
+    page.close()
+
+
+@contextlib.contextmanager
+def _served_view(path: Path, **options):
+    """A viewer on a run or sweep folder, and the view of one `ProtocolPage` on it."""
+    served = serve(path, port=0, **options)
+    page = None
+    try:
+        page = ProtocolPage(served.url)
+        yield served.view(timeout=LOAD_TIMEOUT_MS / 1000)
+    finally:  # the views stop before their page goes, so nothing is sent to a closed page
+        served.close()
+        if page is not None:
+            page.close()
 
 
 @pytest.fixture(scope="module")
@@ -148,8 +201,8 @@ def _recorded_pose(folder: Path) -> np.ndarray:
     return np.stack([table.column(c).to_numpy() for c in ("x", "y", "heading")], axis=1)
 
 
-def _robot(app: ViewerApp):
-    handle = app.server.scene.get_handle_by_name(ROBOT_PATH)
+def _robot(app: View):
+    handle = app.client.scene.get_handle_by_name(ROBOT_PATH)
     assert handle is not None, "the scene has no robot frame"
     return handle
 
@@ -217,14 +270,17 @@ def _plots_fit(page) -> None:
 
 
 @contextlib.contextmanager
-def _viewer_page(browser, app: ViewerApp):
-    """A chromium page on the app: the 3D scene loaded, software-WebGL toasts closed."""
+def _viewer_page(browser, viewer: ViewerApp):
+    """A chromium page on the viewer, and that page's own view: the 3D scene loaded,
+    software-WebGL toasts closed."""
     page = browser.new_page(viewport=VIEWPORT)
+    before = len(viewer.views)
     try:
-        page.goto(app.url)
+        page.goto(viewer.url)
+        view = viewer.view(index=before, timeout=LOAD_TIMEOUT_MS / 1000)
         _wait_for_scene(page)
         _close_notifications(page)
-        yield page
+        yield page, view
     finally:
         page.close()
 
@@ -240,7 +296,7 @@ def _canvas_spread(page, png: bytes) -> float:
 # --------------------------------------------------------------------------- replay
 
 
-def test_replayed_pose_equals_recorded_pose(app: ViewerApp, run_folder: Path):
+def test_replayed_pose_equals_recorded_pose(app: View, run_folder: Path):
     recorded = _recorded_pose(run_folder)
     z = float(app.replay.model.body("khepera").pos[2])
     robot = _robot(app)
@@ -253,7 +309,7 @@ def test_replayed_pose_equals_recorded_pose(app: ViewerApp, run_folder: Path):
         np.testing.assert_allclose(2.0 * np.arctan2(qz, w), heading, atol=POSE_ATOL)
 
 
-def test_lamps_rays_and_wheels_follow_the_rows(app: ViewerApp):
+def test_lamps_rays_and_wheels_follow_the_rows(app: View):
     replay, scene = app.replay, app.scene
     frame = replay.n // 2
     app.set_frame(frame)
@@ -271,7 +327,7 @@ def test_lamps_rays_and_wheels_follow_the_rows(app: ViewerApp):
     assert any(not np.allclose(b, a) for b, a in zip(before, after, strict=True))
 
 
-def test_timeline_jumps_to_each_event(app: ViewerApp, run_folder: Path):
+def test_timeline_jumps_to_each_event(app: View, run_folder: Path):
     table = records.load_rollout(run_folder)
     decisions = np.flatnonzero(table.column("decision").to_numpy(zero_copy_only=False))
     dominant = np.asarray(table.column("dominant").to_pylist())
@@ -287,7 +343,7 @@ def test_timeline_jumps_to_each_event(app: ViewerApp, run_folder: Path):
         assert next_event(app.replay, kind, app.replay.n - 1) is None
 
 
-def test_play_pause_and_speed(app: ViewerApp):
+def test_play_pause_and_speed(app: View):
     app.set_frame(0)
     app.set_speed(16.0)
     app.play()
@@ -412,8 +468,7 @@ def test_live_run_is_followed_until_the_user_scrubs_back(
     waited.join(timeout=LIVE_TIMEOUT_S)
     assert not waited.is_alive(), "wait_for_rows did not see the first part"
     style = ViewerStyle(playback=PlaybackStyle(follow_poll_seconds=LIVE_POLL_S))
-    viewer = serve(live, port=0, style=style, reload_at_idle=True)
-    try:
+    with _served_view(live, style=style, reload_at_idle=True) as viewer:
         assert viewer.replay.running and viewer.following
         assert viewer.frame == 2 * LIVE_CHUNK - 1
         for row in rows[2 * LIVE_CHUNK : 4 * LIVE_CHUNK]:
@@ -429,8 +484,6 @@ def test_live_run_is_followed_until_the_user_scrubs_back(
         assert viewer.replay.n == len(rows) and viewer.frame == 10
         assert policies and set(policies) == {os.SCHED_IDLE}, policies
         assert os.sched_getscheduler(0) == os.SCHED_OTHER
-    finally:
-        viewer.close()
 
 
 def test_launch_background_serves_the_run(run_folder: Path):
@@ -451,9 +504,8 @@ def test_sweep_switches_runs_without_restarting(sweep: Path):
     target = open_target(sweep)
     assert target.is_sweep and target.conditions == ["learned", "random"]
     assert target.seeds("learned") == [1, 2] and target.seeds("random") == [1, 2]
-    viewer = serve(sweep, port=0)
-    try:
-        port = viewer.server.get_port()
+    with _served_view(sweep) as viewer:
+        port = viewer.app.server.get_port()
         assert viewer.trial.condition == "learned" and viewer.trial.seed == 1
         assert viewer._condition.options == ("learned", "random")
         viewer.select("random", 1)
@@ -470,18 +522,17 @@ def test_sweep_switches_runs_without_restarting(sweep: Path):
         assert viewer.replay.folder == sweep / "learned-2"
         assert "does not exist" in viewer._notice.content
         assert (viewer._condition.value, viewer._seed.value) == ("learned", "2")
-        assert viewer.server.get_port() == port
-    finally:
-        viewer.close()
+        assert viewer.app.server.get_port() == port
 
 
 # --------------------------------------------------------------------------- browser
 
 
-def test_browser_shows_scene_plots_and_moves_the_robot(app: ViewerApp, browser, tmp_path):
+def test_browser_shows_scene_plots_and_moves_the_robot(viewer: ViewerApp, browser, tmp_path):
     page = browser.new_page(viewport=VIEWPORT)
     try:
-        page.goto(app.url)
+        page.goto(viewer.url)
+        app = viewer.view(timeout=LOAD_TIMEOUT_MS / 1000)
         _wait_for_scene(page)
         labels = ["Timeline", "Play", "Next", *PLOT_TITLES[:3]]
         page.wait_for_function(
@@ -601,10 +652,10 @@ def test_a_bad_host_or_port_is_one_line_and_never_hangs(run_folder: Path, args, 
     assert len(lines) == 1 and message.replace("{taken}", port) in lines[0], result.stderr
 
 
-def test_a_notice_answers_the_last_move_only(app: ViewerApp, browser):
+def test_a_notice_answers_the_last_move_only(viewer: ViewerApp, browser):
     """'No next death' goes away with the next move of the timeline and on a reload; the
     jump rows carry no half-sentence tooltip."""
-    with _viewer_page(browser, app) as page:
+    with _viewer_page(browser, viewer) as (page, app):
         text = lambda: page.evaluate("document.body.innerText")  # noqa: E731
         app.set_frame(app.replay.n - 1)
         page.get_by_role("button", name="decision").first.click()  # Next: none after the end
@@ -619,10 +670,46 @@ def test_a_notice_answers_the_last_move_only(app: ViewerApp, browser):
         assert "Jump back to the last" not in page.content()
 
 
-def test_the_step_box_holds_a_default_runs_six_digit_steps(app: ViewerApp, browser):
+def _step_box(page) -> str:
+    """The value the page's Step slider shows in its number box."""
+    return page.evaluate(
+        """() => [...document.querySelectorAll('.mantine-Slider-root')].map(r =>
+            r.parentElement.parentElement.querySelector('.mantine-NumberInput-input'))
+            .filter(i => i && i.getBoundingClientRect().width > 0)[0].value"""
+    )
+
+
+def test_two_pages_on_one_server_keep_their_own_time(viewer: ViewerApp, browser, tmp_path):
+    """Two people on one server: each page plays, steps and points its camera on its
+    own, and neither moves the other's time (they shared one timeline before)."""
+    with _viewer_page(browser, viewer) as (first, a), _viewer_page(browser, viewer) as (second, b):
+        assert a is not b and len(viewer.views) == 2
+        second_start = b.frame
+        first.get_by_role("button", name="+1 s").click()  # the first user nudges a second
+        one_second = round(1.0 / a.replay.dt)
+        assert _wait(lambda: a.frame == one_second, timeout=10.0)
+        second.get_by_role("button", name="+1", exact=True).click()  # the second, one step
+        assert _wait(lambda: b.frame == second_start + 1, timeout=10.0)
+        second.keyboard.press("Space")  # the second plays; the first stays where it was
+        assert _wait(lambda: b.playing and b.frame > second_start + 1, timeout=10.0)
+        time.sleep(SETTLE_S)
+        assert not a.playing and a.frame == one_second
+        assert _wait(lambda: _step_box(first) == str(one_second), timeout=10.0), _step_box(first)
+        b.play(False)
+        assert _wait(lambda: _step_box(second) == str(b.frame), timeout=10.0)
+        assert _step_box(second) != _step_box(first)
+        b.set_camera("top-down")
+        assert a.camera_mode == "arena" and b.camera_mode == "top-down"
+        assert not np.allclose(a.client.camera.position, b.client.camera.position)
+        first.screenshot(path=str(tmp_path / "first.png"))
+        second.screenshot(path=str(tmp_path / "second.png"))
+    assert _wait(lambda: not viewer.views, timeout=10.0), "closed pages kept their views"
+
+
+def test_the_step_box_holds_a_default_runs_six_digit_steps(viewer: ViewerApp, browser):
     """A default run has 180,000 steps; the slider's number box must show 179999 whole
     (it showed 149999 as '.49999'). Measured with the box's own font in chromium."""
-    with _viewer_page(browser, app) as page:
+    with _viewer_page(browser, viewer) as (page, app):
         room = page.evaluate(
             """() => [...document.querySelectorAll('.mantine-NumberInput-input')]
                 .filter(i => i.getBoundingClientRect().width > 0).map(i => {
@@ -636,11 +723,11 @@ def test_the_step_box_holds_a_default_runs_six_digit_steps(app: ViewerApp, brows
         assert room and min(room) >= 0, f"a number box is too narrow by {-min(room):.1f} px"
 
 
-def test_the_keyboard_plays_steps_and_jumps(app: ViewerApp, browser, tmp_path):
+def test_the_keyboard_plays_steps_and_jumps(viewer: ViewerApp, browser, tmp_path):
     """Space plays and pauses, J and L step, shift+J and L move a second, N jumps to the
     next event and shift+N back, 1 to the next decision: pressed in chromium, and the 3D
     view stays where it was (viser's camera keys are left alone)."""
-    with _viewer_page(browser, app) as page:
+    with _viewer_page(browser, viewer) as (page, app):
         page.mouse.click(VIEWPORT["width"] // 2, VIEWPORT["height"] // 2)  # focus the 3D view
         for frame in (99, 100):  # viser redraws on change only: the second move redraws the
             app.set_frame(frame)  # view once the environment map's lighting has loaded
@@ -674,10 +761,9 @@ def test_the_keyboard_plays_steps_and_jumps(app: ViewerApp, browser, tmp_path):
         page.screenshot(path=str(tmp_path / "keys.png"))
 
 
-def test_the_camera_follows_the_robot_looks_down_and_resets(app: ViewerApp, browser, tmp_path):
-    with _viewer_page(browser, app) as page:
-        assert _wait(lambda: len(app.server.get_clients()) == 1, timeout=10.0)
-        (client,) = app.server.get_clients().values()
+def test_the_camera_follows_the_robot_looks_down_and_resets(viewer: ViewerApp, browser, tmp_path):
+    with _viewer_page(browser, viewer) as (page, app):
+        client = app.client
         app.set_frame(app.replay.n // 2)
         time.sleep(SETTLE_S)
         arena = page.screenshot()
@@ -701,7 +787,7 @@ def test_the_camera_follows_the_robot_looks_down_and_resets(app: ViewerApp, brow
         assert _wait(lambda: np.allclose(client.camera.position, position), timeout=10.0)
 
 
-def test_the_body_wears_the_dominant_emotion_with_a_key(app: ViewerApp, browser):
+def test_the_body_wears_the_dominant_emotion_with_a_key(viewer: ViewerApp, app: View, browser):
     from emorl.viewer.style import EMOTION_RGB
 
     # The short test run is happy throughout: give a few of its frames the other states.
@@ -717,7 +803,7 @@ def test_the_body_wears_the_dominant_emotion_with_a_key(app: ViewerApp, browser)
         assert tuple(app.scene.mood.color) == EMOTION_RGB[mood], mood
     page = browser.new_page(viewport=VIEWPORT)
     try:
-        page.goto(app.url)
+        page.goto(viewer.url)
         _wait_for_scene(page)
         text = page.evaluate("document.body.innerText")
         assert "body and trail:" in text and all(m in text for m in EMOTION_RGB), text[:300]
@@ -725,7 +811,7 @@ def test_the_body_wears_the_dominant_emotion_with_a_key(app: ViewerApp, browser)
         page.close()
 
 
-def test_every_plot_ticks_the_events_in_its_window(app: ViewerApp):
+def test_every_plot_ticks_the_events_in_its_window(app: View):
     from emorl.viewer.plots import chart_data, tick_heights, window
 
     replay, plots = app.replay, app.plots
@@ -744,8 +830,8 @@ def test_every_plot_ticks_the_events_in_its_window(app: ViewerApp):
             assert nearest <= 2 * replay.dt * max(1, len(index) // plots.style.max_points + 1)
 
 
-def test_a_click_on_the_robot_or_a_lamp_inspects_it(app: ViewerApp, browser, tmp_path):
-    with _viewer_page(browser, app) as page:
+def test_a_click_on_the_robot_or_a_lamp_inspects_it(viewer: ViewerApp, browser, tmp_path):
+    with _viewer_page(browser, viewer) as (page, app):
         text = lambda: page.evaluate("document.body.innerText")  # noqa: E731
         app.set_camera("follow")  # the robot sits at the centre of the 3D view
         time.sleep(SETTLE_S)
@@ -761,8 +847,8 @@ def test_a_click_on_the_robot_or_a_lamp_inspects_it(app: ViewerApp, browser, tmp
         assert _wait(lambda: "lamp 1" in text() and "energy" in text(), timeout=10.0)
 
 
-def test_go_to_a_time_typed_in_the_box(app: ViewerApp, browser):
-    with _viewer_page(browser, app) as page:
+def test_go_to_a_time_typed_in_the_box(viewer: ViewerApp, browser):
+    with _viewer_page(browser, viewer) as (page, app):
         box = page.get_by_role("textbox", name="Go to t (s)")
         box.fill("3.5")
         box.press("Enter")
@@ -805,7 +891,7 @@ def test_a_video_clip_renders_the_replay_from_and_to_a_time(run_folder: Path, tm
         assert message in bad.stderr
 
 
-def test_plots_and_trail_are_sent_only_when_they_change(app: ViewerApp):
+def test_plots_and_trail_are_sent_only_when_they_change(app: View):
     from emorl.viewer.plots import window, x_range
 
     replay, plots = app.replay, app.plots
@@ -841,25 +927,22 @@ def test_plots_and_trail_are_sent_only_when_they_change(app: ViewerApp):
 def test_other_seeds_overlay_the_energy_and_reward_plots(sweep: Path, browser, tmp_path):
     from emorl.viewer.plots import overlay_column
 
-    viewer = serve(sweep, port=0)
+    served = serve(sweep, port=0)
     try:
-        assert (viewer.trial.condition, viewer.trial.seed) == ("learned", 1)
-        assert viewer.overlay("2, 1") == [2]  # the shown seed itself is not overlaid
-        energy = viewer.plots.charts["energy"]
-        assert [line.label for line in energy.lines] == ["energy", "seed 2"]
-        other = _recorded_energy(sweep / "learned-2")
-        n = min(len(other), viewer.replay.n)
-        np.testing.assert_array_equal(
-            viewer.plots.extra[overlay_column(2, "energy")][:n], other[:n]
-        )
-        assert "seed 2" in [s["label"] for s in viewer.plots.handles["reward"].series]
-        assert viewer.overlay("7") == [2] and "not a seed of learned" in viewer._notice.content
-        viewer.set_frame(viewer.replay.n // 2)
-        page = browser.new_page(viewport=VIEWPORT)
-        try:
-            page.goto(viewer.url)
-            _wait_for_scene(page)
-            _close_notifications(page)
+        with _viewer_page(browser, served) as (page, viewer):
+            assert (viewer.trial.condition, viewer.trial.seed) == ("learned", 1)
+            assert viewer.overlay("2, 1") == [2]  # the shown seed itself is not overlaid
+            energy = viewer.plots.charts["energy"]
+            assert [line.label for line in energy.lines] == ["energy", "seed 2"]
+            other = _recorded_energy(sweep / "learned-2")
+            n = min(len(other), viewer.replay.n)
+            np.testing.assert_array_equal(
+                viewer.plots.extra[overlay_column(2, "energy")][:n], other[:n]
+            )
+            assert "seed 2" in [s["label"] for s in viewer.plots.handles["reward"].series]
+            assert viewer.overlay("7") == [2]
+            assert "not a seed of learned" in viewer._notice.content
+            viewer.set_frame(viewer.replay.n // 2)
             page.get_by_role("tab", name="Energy & learning").click()
             page.wait_for_function(
                 "() => [...document.querySelectorAll('.uplot .u-legend')]"
@@ -867,20 +950,18 @@ def test_other_seeds_overlay_the_energy_and_reward_plots(sweep: Path, browser, t
                 timeout=LOAD_TIMEOUT_MS,
             )
             page.screenshot(path=str(tmp_path / "overlay.png"))
-        finally:
-            page.close()
-        viewer.select("random", 1)  # another condition: its own seeds, no overlay
-        assert [line.label for line in viewer.plots.charts["energy"].lines] == ["energy"]
+            viewer.select("random", 1)  # another condition: its own seeds, no overlay
+            assert [line.label for line in viewer.plots.charts["energy"].lines] == ["energy"]
     finally:
-        viewer.close()
+        served.close()
 
 
 def _recorded_energy(folder: Path) -> np.ndarray:
     return pq.read_table(folder / folders.ROLLOUT_FILE, columns=["energy"]).column(0).to_numpy()
 
 
-def test_a_click_on_a_plot_seeks_to_the_time_under_it(app: ViewerApp, browser, tmp_path):
-    with _viewer_page(browser, app) as page:
+def test_a_click_on_a_plot_seeks_to_the_time_under_it(viewer: ViewerApp, browser, tmp_path):
+    with _viewer_page(browser, viewer) as (page, app):
         app.set_frame(0)
         time.sleep(SETTLE_S)
         over = page.locator(".uplot .u-over").first
@@ -911,18 +992,19 @@ def paper_sweep(tmp_path_factory) -> Path:
 
 
 def test_the_sweep_page_lists_the_claims_and_opens_their_trials(paper_sweep, browser, tmp_path):
-    viewer = serve(paper_sweep, port=0)
+    served = serve(paper_sweep, port=0)
     try:
-        first = next(iter(viewer.claims))
-        assert first.startswith("1. Behaviour-based learning")
-        viewer.open_claim(first, "condition b")
-        assert (viewer.trial.condition, viewer.trial.seed) == ("random", 0)
-        assert viewer._condition.value == "random" and "emotion vs random" in viewer._notice.content
-        with _viewer_page(browser, viewer) as page:
+        with _viewer_page(browser, served) as (page, viewer):
+            first = next(iter(viewer.claims))
+            assert first.startswith("1. Behaviour-based learning")
+            viewer.open_claim(first, "condition b")
+            assert (viewer.trial.condition, viewer.trial.seed) == ("random", 0)
+            assert viewer._condition.value == "random"
+            assert "emotion vs random" in viewer._notice.content
             page.get_by_text("Claims", exact=True).click()
             page.get_by_role("button", name="Learning curves").click()
             page.wait_for_selector(".mantine-Modal-content img", timeout=LOAD_TIMEOUT_MS)
             assert page.locator(".mantine-Modal-content img").bounding_box()["width"] > 200
             page.screenshot(path=str(tmp_path / "claims.png"))
     finally:
-        viewer.close()
+        served.close()

@@ -65,7 +65,7 @@ def kinds(payload: bytes | str) -> collections.Counter:
 def measure(folder: Path, speeds: list[float], seconds: float) -> None:
     from playwright.sync_api import sync_playwright
 
-    app = serve(folder, port=0)
+    served = serve(folder, port=0)
     try:
         with sync_playwright() as pw:
             browser = pw.chromium.launch(executable_path=CHROMIUM, args=CHROMIUM_ARGS)
@@ -74,7 +74,8 @@ def measure(folder: Path, speeds: list[float], seconds: float) -> None:
             page.on(
                 "websocket", lambda ws: ws.on("framereceived", lambda p: counts.update(kinds(p)))
             )
-            page.goto(app.url)
+            page.goto(served.url)
+            app = served.view(timeout=60.0)  # the page's own view
             page.wait_for_timeout(SETTLE_SECONDS * 1e3)  # events arrive while it waits
             for speed in speeds:
                 app.set_frame(0)
@@ -93,7 +94,7 @@ def measure(folder: Path, speeds: list[float], seconds: float) -> None:
             print(f"paused: {sum(counts.values()) / seconds / 1e3:.2f} kB/s")
             browser.close()
     finally:
-        app.close()
+        served.close()
 
 
 def main(argv: list[str] | None = None) -> None:

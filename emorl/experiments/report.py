@@ -570,6 +570,10 @@ def gather(source: Path, cfg: ReportConfig = ReportConfig(), replay: bool = True
     return Evidence(source.name, trials, traces, tuple(sorted(kernels)))
 
 
+UNRECORDED_KERNELS = "unrecorded"
+"""How the report names the kernels of a merged part whose data file does not say."""
+
+
 def gather_parts(sources: list[Path], cfg: ReportConfig = ReportConfig()) -> Evidence:
     """The evidence of one sweep, or of a sweep run in parts by seed range
     (`emorl sweep --first-seed`): each part's data file merged into one, every condition's
@@ -602,6 +606,8 @@ def gather_parts(sources: list[Path], cfg: ReportConfig = ReportConfig()) -> Evi
     traces = {c: sorted(v, key=lambda t: int(t["seed"])) for c, v in traces.items()}
     names = list(dict.fromkeys(part.name for part in parts))
     kernels = sorted({k for part in parts for k in part.kernels})
+    if any(not p.kernels and any("summary" in t for t in p.trials) for p in parts):
+        kernels.append(UNRECORDED_KERNELS)  # a part written before data files named them
     return Evidence(" + ".join(names), trials, traces, tuple(kernels))
 
 

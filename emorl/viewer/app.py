@@ -1,8 +1,13 @@
 """The viewer: a viser server with the replay scene, a timeline, plots and sweep pickers.
 
-One `ViewerApp` shows one run at a time. A playback thread advances the frame while
-playing; GUI callbacks (viser's thread pool) and the live-follow thread change the
-frame or the run; one lock keeps the three from interleaving their scene updates.
+`ViewerApp` is the server and what every page shares: the run or sweep it serves and
+the style. Each page that connects gets its own `View`, built on that page's own GUI,
+scene and camera (viser's `client.gui`, `client.scene`, `client.camera`): its time,
+playback, trial, camera, overlays and plots, so two people on one server never move
+each other's time, and a reloaded page starts clean. In a view, a playback thread
+advances the frame while playing; GUI callbacks (viser's thread pool) and the
+live-follow thread change the frame or the run; one lock keeps the three from
+interleaving that page's updates.
 """
 
 from __future__ import annotations
@@ -99,7 +104,8 @@ class ViewerStyle:
 
 
 class ViewerApp:
-    """A running viewer on a run folder or a sweep (see `serve`)."""
+    """A running viewer on a run folder or a sweep (see `serve`): the server, and one
+    `View` per connected page."""
 
     def __init__(
         self,
@@ -113,18 +119,98 @@ class ViewerApp:
         reload_at_idle: bool = False,
     ):
         self.target = target
+        self.trial, self.replay = trial, replay
+        """What a new page opens on (a followed run: as far as the last page read it)."""
+        self.style = style or ViewerStyle()
         self.on_run_end = on_run_end
         """Called once when a followed run finishes or fails (e.g. to restore priority)."""
         self.reload_at_idle = reload_at_idle
         """Read a followed run's new rows at idle CPU priority (its thread alone), so the
         run loses no CPU to the reloads while the page stays answered at normal priority."""
-        self.trial = trial
-        self.replay = replay
-        self.style = style or ViewerStyle()
+        self.views: dict[int, View] = {}
+        """The connected pages' views, by viser client id, in the order they connected."""
+        self._views_changed = threading.Condition()
+        self._stop = threading.Event()
+        check_model(replay)
+        self.server = _quiet_server(host, port)
+        self.server.on_client_connect(self._connect)
+        self.server.on_client_disconnect(self._disconnect)
+        if not replay.running:
+            self._run_ended()
+
+    @property
+    def url(self) -> str:
+        return f"http://{self.server.get_host()}:{self.server.get_port()}"
+
+    def view(self, index: int = -1, timeout: float | None = None) -> View:
+        """A connected page's view (`index` in connection order; the newest by default),
+        waiting up to `timeout` seconds for that many pages; TimeoutError if they did not
+        connect."""
+        needed = index + 1 if index >= 0 else -index
+        with self._views_changed:
+            if not self._views_changed.wait_for(lambda: len(self.views) >= needed, timeout):
+                raise TimeoutError(f"no page {index} connected to {self.url} in {timeout} s")
+            return list(self.views.values())[index]
+
+    def close(self) -> None:
+        """Stop every view's playback and following, then the server; twice does nothing."""
+        if self._stop.is_set():
+            return
+        self._stop.set()
+        for view in list(self.views.values()):
+            view.close()
+        with contextlib.redirect_stdout(io.StringIO()):  # viser's "Server stopped"
+            self.server.stop()
+
+    def wait(self) -> None:
+        """Serve until interrupted (Ctrl-C)."""
+        try:
+            while not self._stop.wait(self.style.playback.follow_poll_seconds):
+                pass
+        except KeyboardInterrupt:
+            pass
+        finally:
+            self.close()
+
+    def _connect(self, client: viser.ClientHandle) -> None:
+        if self._stop.is_set():
+            return
+        try:
+            view = View(self, client)
+        except Exception as error:  # the page says why in one line; the server goes on
+            message = " ".join(f"{type(error).__name__}: {error}".split())
+            client.gui.add_markdown(f"**emorl could not build this page:** {message}")
+            raise
+        with self._views_changed:
+            self.views[client.client_id] = view
+            self._views_changed.notify_all()
+
+    def _disconnect(self, client: viser.ClientHandle) -> None:
+        with self._views_changed:
+            view = self.views.pop(client.client_id, None)
+            self._views_changed.notify_all()
+        if view is not None:
+            view.close()
+
+    def _run_ended(self) -> None:
+        if self.on_run_end is not None:
+            self.on_run_end()
+            self.on_run_end = None
+
+
+class View:
+    """One page's replay: its timeline, trial, camera, overlays and plots."""
+
+    def __init__(self, app: ViewerApp, client: viser.ClientHandle):
+        self.app, self.client = app, client
+        self.target = app.target
+        self.style = app.style
+        self.trial = app.trial
+        self.replay = app.replay
         self.frame = 0
         self.playing = False
         self.speed = self.style.playback.default_speed
-        self.following = replay.running
+        self.following = self.replay.running
         self.camera_mode = "arena"
         self.inspected: tuple[str, int] | None = None
         """What a click in the scene opened: ("robot", 0), ("lamp", i), or None."""
@@ -132,31 +218,18 @@ class ViewerApp:
         self._stop = threading.Event()
         self._plots_dirty = True
         self._generation = 0
-        check_model(replay)
-        self.server = _quiet_server(host, port)
-        try:
-            self.server.scene.set_up_direction("+z")
-            self.server.gui.configure_theme(control_width="large", show_share_button=False)
-            self.scene = ReplayScene(self.server, replay, self.style.scene)
-            self._clickable()
-            self._aim_camera()
-            self._build_gui()
-            self._show(self._start_frame(), user=False)
-        except BaseException:
-            self.server.stop()  # never leave a half-built viewer listening
-            raise
-        self.server.on_client_connect(lambda _: self._note(""))  # a reload starts clean
+        client.scene.set_up_direction("+z")
+        client.gui.configure_theme(control_width="large", show_share_button=False)
+        self.scene = ReplayScene(client, self.replay, self.style.scene)
+        self._clickable()
+        self._aim_camera()
+        self._build_gui()
+        self._show(self._start_frame(), user=False)
         self._threads = [threading.Thread(target=self._play_loop, daemon=True)]
         self._threads[0].start()
         self._start_follower()
-        if not replay.running:
-            self._run_ended()
 
     # ------------------------------------------------------------------ public
-
-    @property
-    def url(self) -> str:
-        return f"http://{self.server.get_host()}:{self.server.get_port()}"
 
     def set_frame(self, frame: int) -> None:
         """Show a frame, as the user scrubbing the timeline would."""
@@ -211,7 +284,7 @@ class ViewerApp:
                 mesh.on_click(lambda _, i=i: self.inspect("lamp", i))
 
     def set_camera(self, mode: str) -> None:
-        """Put every viewer's camera in a mode of CAMERA_MODES (again: a reset of the view);
+        """Put this page's camera in a mode of CAMERA_MODES (again: a reset of the view);
         'follow' then rides with the robot as the timeline moves."""
         if mode not in CAMERA_MODES:
             raise ValueError(f"camera {mode!r}: choose one of {', '.join(CAMERA_MODES)}")
@@ -223,11 +296,11 @@ class ViewerApp:
 
     def _place_cameras(self) -> None:
         position, look_at, up = self.scene.camera(self.camera_mode, self.frame)
-        for client in self.server.get_clients().values():
-            with client.atomic():
-                client.camera.up_direction = up
-                client.camera.position = position
-                client.camera.look_at = look_at
+        camera = self.client.camera
+        with self.client.atomic():
+            camera.up_direction = up
+            camera.position = position
+            camera.look_at = look_at
 
     def nudge(self, option: str) -> None:
         """Move by one of STEP_OPTIONS: control steps (int) or simulated seconds (float)."""
@@ -254,7 +327,7 @@ class ViewerApp:
                 self._overlay.value = ""
             self.trial, self.replay = trial, replay
             self.scene.remove()
-            self.scene = ReplayScene(self.server, replay, self.style.scene)
+            self.scene = ReplayScene(self.client, replay, self.style.scene)
             self._clickable()
             self.inspected = None
             self.plots.set_replay(replay)
@@ -291,36 +364,23 @@ class ViewerApp:
         return seeds
 
     def close(self) -> None:
-        """Stop playback and following, then the server; closing twice does nothing."""
-        if self._stop.is_set():
-            return
+        """Stop this page's playback and following (its page closed, or the server)."""
         self._stop.set()
         for thread in self._threads:
-            thread.join(timeout=self.style.playback.follow_poll_seconds * 2)
-        with contextlib.redirect_stdout(io.StringIO()):  # viser's "Server stopped"
-            self.server.stop()
-
-    def wait(self) -> None:
-        """Serve until interrupted (Ctrl-C)."""
-        try:
-            while not self._stop.wait(self.style.playback.follow_poll_seconds):
-                pass
-        except KeyboardInterrupt:
-            pass
-        finally:
-            self.close()
+            if thread is not threading.current_thread():
+                thread.join(timeout=self.style.playback.follow_poll_seconds * 2)
 
     # ------------------------------------------------------------------ building
 
     def _aim_camera(self) -> None:
         position, look_at = self.scene.initial_camera()
-        camera = self.server.initial_camera
+        camera = self.client.camera
         camera.position = position
         camera.look_at = look_at
         camera.fov = np.deg2rad(self.style.scene.camera_fov_deg)
 
     def _build_gui(self) -> None:
-        gui, style = self.server.gui, self.style
+        gui, style = self.client.gui, self.style
         gui.set_panel_label("emorl replay")
         width = f"{style.plots.number_box_em}em"  # our additions to viser's page style:
         gui.add_html(  # slider number boxes wide enough, and no "now" row in plot legends
@@ -398,7 +458,7 @@ class ViewerApp:
             f'<img alt="" src="data:," style="display:none" onerror="{html.escape(SEEK_SCRIPT)}">'
         )
         panel = gui.add_panel()
-        self.plots = PlotPanel(self.server, self.replay, style.plots, panel)
+        self.plots = PlotPanel(self.client, self.replay, style.plots, panel)
         panel.dock_right()
         panel.set_width(style.plots.panel_width)
         gui.main_panel.dock_left()
@@ -406,7 +466,7 @@ class ViewerApp:
         self._sync_run_widgets()
 
     def _build_sweep_picker(self) -> None:
-        gui = self.server.gui
+        gui = self.client.gui
         with gui.add_folder("Sweep"):
             self._condition = gui.add_dropdown(
                 "Condition", self.target.conditions, initial_value=self.trial.condition
@@ -440,7 +500,7 @@ class ViewerApp:
             judged, self._sweep_data = sweep_claims(self.target.path)
         except (RunFolderError, ValueError):  # trials not run yet, or none the report reads
             return
-        gui = self.server.gui
+        gui = self.client.gui
         with gui.add_folder("Claims", expand_by_default=False):
             lines = [f"- **{row['verdict']}**: {row['claim']} ({row['compared']}, "
                      f"{row['metric']})" for _, row in judged]  # fmt: skip
@@ -676,19 +736,21 @@ class ViewerApp:
             if not watcher.changed():
                 continue
             try:
-                if self.reload_at_idle:  # the heavy part, reading the rows, at idle priority
+                if self.app.reload_at_idle:  # the heavy part, reading the rows, at idle priority
                     thread_priority(idle=True)
                 replay = load_replay(folder, model=(self.replay.model, self.replay.model_xml))
             except RunFolderError as error:
                 self._note(f"could not reload: {error}")
                 continue
             finally:  # never hold the lock at idle priority: the page would wait on it
-                if self.reload_at_idle:
+                if self.app.reload_at_idle:
                     thread_priority(idle=False)
             with self._lock:
                 if generation != self._generation:
                     return
                 self.replay = replay
+                if self.trial == self.app.trial:  # a page opened next starts from here
+                    self.app.replay = replay
                 self.scene.set_replay(replay)
                 self.plots.set_replay(replay)
                 if not replay.running:
@@ -701,9 +763,7 @@ class ViewerApp:
                 return
 
     def _run_ended(self) -> None:
-        if self.on_run_end is not None:
-            self.on_run_end()
-            self.on_run_end = None
+        self.app._run_ended()
 
 
 def serve(

@@ -333,11 +333,11 @@ def y_range(chart: Chart, data: tuple[np.ndarray, ...]) -> tuple[float, float] |
 
 
 class PlotPanel:
-    """The plot handles of one viewer, refreshed from the current replay and frame."""
+    """The plot handles of one page, refreshed from its replay and frame."""
 
     def __init__(
         self,
-        server: viser.ViserServer,
+        server: viser.ViserServer | viser.ClientHandle,
         replay: Replay,
         style: PlotStyle | None = None,
         panel: viser.PanelHandle | None = None,

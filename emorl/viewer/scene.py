@@ -175,9 +175,15 @@ robot, or straight down."""
 
 
 class ReplayScene:
-    """Builds the scene for one run and poses it at any frame with `show(frame)`."""
+    """Builds the scene for one run and poses it at any frame with `show(frame)`: on one
+    page (a viser client) or on a server's shared scene (an export's recording)."""
 
-    def __init__(self, server: viser.ViserServer, replay: Replay, style: SceneStyle | None = None):
+    def __init__(
+        self,
+        server: viser.ViserServer | viser.ClientHandle,
+        replay: Replay,
+        style: SceneStyle | None = None,
+    ):
         self.server = server
         self.style = style or SceneStyle()
         self.replay = replay
