@@ -1008,3 +1008,37 @@ def test_the_sweep_page_lists_the_claims_and_opens_their_trials(paper_sweep, bro
             page.screenshot(path=str(tmp_path / "claims.png"))
     finally:
         served.close()
+
+
+def test_a_drag_on_one_plot_zooms_every_plot_and_a_double_click_unzooms(
+    viewer: ViewerApp, browser, tmp_path
+):
+    """Zoom linked across the plots: the dragged span becomes every plot's x range, on
+    both tabs, and stays while the timeline moves; a double-click brings the window back."""
+    with _viewer_page(browser, viewer) as (page, app):
+        app.set_frame(app.replay.n // 2)
+        time.sleep(SETTLE_S)
+        box = page.locator(".uplot .u-over").first.bounding_box()
+        low, high = app.plots.span
+        y = box["y"] + box["height"] / 2
+        page.mouse.move(box["x"] + 0.25 * box["width"], y)
+        page.mouse.down()
+        page.mouse.move(box["x"] + 0.5 * box["width"], y, steps=5)
+        page.mouse.up()
+        wanted = (low + 0.25 * (high - low), low + 0.5 * (high - low))
+        assert _wait(lambda: app.plots.zoom is not None, timeout=10.0), "the drag did not zoom"
+        np.testing.assert_allclose(app.plots.zoom, wanted, atol=(high - low) * 0.01)
+        assert _wait(lambda: app.plots.span == app.plots.zoom, timeout=10.0)
+        for key, handle in app.plots.handles.items():  # every plot, the hidden tab's too
+            if handle.visible:
+                assert tuple(handle.scales["x"]["range"]) == app.plots.zoom, key
+        frame = app.frame
+        assert frame == app.replay.n // 2, "a drag is not a click: the time did not move"
+        app.set_frame(frame + 10)  # the timeline moves on; the zoom stays
+        time.sleep(SETTLE_S)
+        assert app.plots.span == app.plots.zoom
+        page.screenshot(path=str(tmp_path / "zoomed.png"))
+        page.mouse.dblclick(box["x"] + 0.5 * box["width"], y)
+        assert _wait(lambda: app.plots.zoom is None, timeout=10.0), "the double-click kept it"
+        assert _wait(lambda: app.plots.span[1] - app.plots.span[0] > wanted[1] - wanted[0])
+        page.screenshot(path=str(tmp_path / "unzoomed.png"))

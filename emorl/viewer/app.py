@@ -632,6 +632,7 @@ class View:
 
     def _set_plot_window(self, seconds: float) -> None:
         with self._lock:
+            self.plots.set_zoom(None)
             self.plots.window_seconds = float(seconds)
             self._plots_dirty = True
 
@@ -643,18 +644,40 @@ class View:
     # ------------------------------------------------------------------ showing
 
     def _seek_click(self, value: str) -> None:
-        """A click on a plot (`plots.SEEK_SCRIPT`): go to the time under it. The plots share
-        their x range (`PlotPanel.span`), so the fraction of the width names one time."""
-        fraction, _, _ = value.partition("|")
+        """A click, drag or double-click on a plot (`plots.SEEK_SCRIPT`): go to the time
+        under it, zoom every plot to the dragged span, or unzoom. The plots share their x
+        range (`PlotPanel.span`), so a fraction of the width names one time."""
+        words = value.split("|")[:-1]  # the last word counts the clicks
         try:
-            at = float(fraction)
+            fractions = [float(w) for w in words if w not in ("zoom", "unzoom")]
         except ValueError:
             return
-        if not 0.0 <= at <= 1.0:
+        if not all(0.0 <= f <= 1.0 for f in fractions):
             return
         with self._lock:
             low, high = self.plots.span
-            self._show(self._frame_at(low + at * (high - low)), user=True)
+            times = [low + f * (high - low) for f in fractions]
+            if words[:1] == ["unzoom"]:
+                self.zoom(None)
+            elif words[:1] == ["zoom"] and len(times) == 2:
+                self.zoom((times[0], times[1]))
+            elif len(times) == 1:
+                self._show(self._frame_at(times[0]), user=True)
+
+    def zoom(self, span: tuple[float, float] | None) -> None:
+        """Show every plot over one span of simulated seconds, whatever the frame (None:
+        back to the window that follows the timeline)."""
+        with self._lock:
+            if span is not None and abs(span[1] - span[0]) < self.replay.dt:
+                return  # narrower than one step: nothing to show
+            self.plots.set_zoom(span)
+            self._plots_dirty = True
+            if span is None:
+                self._note("")
+            else:
+                low, high = self.plots.zoom
+                self._note(f"plots zoomed to {low:.2f} .. {high:.2f} s: double-click a plot"
+                           " or move the plot window to unzoom")  # fmt: skip
 
     def _frame_at(self, seconds: float) -> int:
         """The first row at or after a simulated time (the last row if the run is shorter)."""

@@ -74,6 +74,8 @@ EVENT_SCALE = "events"
 """The hidden 0..1 scale the event ticks sit on, one row per kind."""
 SEEK_LABEL = "emorl-plot-seek"
 """The hidden text box a click on a plot writes to (`SEEK_SCRIPT`)."""
+DRAG_PX = 5
+"""Pixels a press must move before its release is a zoom rather than a click."""
 SEEK_SCRIPT = """(() => { if (window.emorlSeek) return; window.emorlSeek = true;
   const box = () => {
     const label = [...document.querySelectorAll('label')]
@@ -82,23 +84,32 @@ SEEK_SCRIPT = """(() => { if (window.emorlSeek) return; window.emorlSeek = true;
     for (let k = 0; label && k < 6 && !input; k++) {
       row = row.parentElement; if (!row) break; input = row.querySelector('input'); }
     return input ? {input, row} : null; };
-  let clicks = 0;
-  document.addEventListener('click', event => {
-    const over = event.target.closest && event.target.closest('.uplot .u-over');
-    const found = box(); if (!over || !found) return;
-    const r = over.getBoundingClientRect();
-    const value = ((event.clientX - r.left) / r.width).toFixed(6) + '|' + (++clicks);
+  let clicks = 0, start = null, dragged = false;
+  const over = event => event.target.closest && event.target.closest('.uplot .u-over');
+  const at = (o, event) => { const r = o.getBoundingClientRect();
+    return Math.min(1, Math.max(0, (event.clientX - r.left) / r.width)).toFixed(6); };
+  const send = text => { const found = box(); if (!found) return;
     Object.getOwnPropertyDescriptor(HTMLInputElement.prototype, 'value').set
-      .call(found.input, value);
-    found.input.dispatchEvent(new Event('input', {bubbles: true})); }, true);
+      .call(found.input, text + '|' + (++clicks));
+    found.input.dispatchEvent(new Event('input', {bubbles: true})); };
+  document.addEventListener('mousedown', event => { const o = over(event);
+    start = o ? {o, x: event.clientX, f: at(o, event)} : null; }, true);
+  document.addEventListener('mouseup', event => {
+    dragged = !!start && Math.abs(event.clientX - start.x) > DRAG_PX;
+    if (dragged) send('zoom|' + start.f + '|' + at(start.o, event)); start = null; }, true);
+  document.addEventListener('click', event => { const o = over(event);
+    if (o && !dragged) send(at(o, event)); dragged = false; }, true);
+  document.addEventListener('dblclick', event => { if (over(event)) send('unzoom'); }, true);
   setInterval(() => { const found = box();
     if (found && found.row.style.display !== 'none') found.row.style.display = 'none'; }, 300);
-})()""".replace("LABEL", SEEK_LABEL)
-"""Our small client addition (viser's plot handles have no click callback): a click on
-any plot writes where it landed, as a fraction of the plot's width and a click count, to
-the hidden text box `SEEK_LABEL`, which viser sends to the server like any input. It runs
-from an image's onerror in viser's HTML element (viser inserts HTML without running its
-scripts)."""
+})()""".replace("LABEL", SEEK_LABEL).replace("DRAG_PX", str(DRAG_PX))
+"""Our small client addition (viser's plot handles have no click or zoom callback): a
+click on any plot writes where it landed, as a fraction of the plot's width, a drag
+across one writes `zoom|from|to` (fractions), and a double-click writes `unzoom`, each
+with a count, to the hidden text box `SEEK_LABEL`, which viser sends to the server like
+any input. It runs from an image's onerror in viser's HTML element (viser inserts HTML
+without running its scripts)."""
+
 SYNC_KEY = "emorl-plots"
 """uPlot cursor-sync group: hovering one plot shows the same time on all."""
 
@@ -288,6 +299,14 @@ def chart_series(chart: Chart, style: PlotStyle) -> tuple[uplot.Series, ...]:
     return tuple(series)
 
 
+def zoomed_window(replay: Replay, span: tuple[float, float], style: PlotStyle) -> np.ndarray:
+    """Frame indices inside a zoomed time span, subsampled to `max_points`."""
+    low, high = np.searchsorted(replay.time, span[0]), np.searchsorted(replay.time, span[1])
+    low, high = int(min(low, replay.n - 2)), int(max(high, low + 2))
+    stride = max(1, int(np.ceil((high - low) / style.max_points)))
+    return np.arange(low, min(high, replay.n), stride)
+
+
 def x_range(replay: Replay, index: np.ndarray, style: PlotStyle) -> tuple[float, float]:
     """The window's time span and a margin each side (the now-line shows at both ends)."""
     low, high = float(replay.time[index[0]]), float(replay.time[index[-1]])
@@ -350,6 +369,9 @@ class PlotPanel:
         self.replay = replay
         self.overlays: dict[int, Replay] = {}
         """Other seeds' runs drawn faint on the overlaid plots, by seed."""
+        self.zoom: tuple[float, float] | None = None
+        """The simulated-time span every plot shows while zoomed (None: the window that
+        follows the timeline)."""
         self.charts = self._charts(replay)
         self.extra = self._extra(replay)
         self.handles: dict[str, viser.GuiUplotHandle] = {}
@@ -431,6 +453,11 @@ class PlotPanel:
         self.handles["q"].visible = has_q(replay)
         self._sent = None
 
+    def set_zoom(self, span: tuple[float, float] | None) -> None:
+        """Show every plot over one span of simulated time (None: follow the timeline)."""
+        self.zoom = None if span is None else (float(min(span)), float(max(span)))
+        self._sent = None
+
     def set_channel(self, channel: str) -> None:
         self.channel = channel
         self.set_replay(self.replay)
@@ -441,7 +468,8 @@ class PlotPanel:
         replay = self.replay
         now = (float(replay.time[frame]) - span[0]) / (span[1] - span[0])
         where = int(round(now * self.style.now_steps))
-        return (id(replay), replay.n, self.window_seconds, int(index[0]), len(index), where)
+        return (id(replay), replay.n, self.window_seconds, self.zoom, int(index[0]), len(index),
+                where)  # fmt: skip
 
     def show(self, frame: int) -> None:
         """Send the plots for a frame, unless they would draw what they already show: the
@@ -449,8 +477,11 @@ class PlotPanel:
         viser's uPlot handle takes whole series only, so a refresh that is sent resends
         every series of the plots."""
         replay = self.replay
-        index = window(replay, frame, self.window_seconds, self.style)
-        span = x_range(replay, index, self.style)
+        if self.zoom is None:
+            index = window(replay, frame, self.window_seconds, self.style)
+            span = x_range(replay, index, self.style)
+        else:
+            index, span = zoomed_window(replay, self.zoom, self.style), self.zoom
         drawn = self._drawn(frame, index, span)
         if drawn == self._sent:
             return
