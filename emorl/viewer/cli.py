@@ -49,9 +49,9 @@ class ViewOptions:
     export_max_frames: int = EXPORT_MAX_FRAMES
     """Most frames in the export; the frame rate is lowered beyond."""
     background: bool = False
-    """Yield the CPU to the run being followed: idle priority while waiting for its rows
-    and loading, then for each reload of its rows (the page itself is answered at normal
-    priority)."""
+    """Yield the CPU to the run being followed: idle priority while waiting for its first
+    rows, then for each reload of its rows (loading once, and the page itself, run at
+    normal priority)."""
 
     def __post_init__(self):
         if self.port is not None and not 0 <= self.port <= MAX_PORT:
@@ -99,8 +99,8 @@ def check_address(host: str, port: int) -> None:
 
 def view(options: ViewOptions) -> None:
     """View or export as the options say; bad input raises ValueError with one line."""
-    # Light imports first: a background viewer waits for the run's first rows before it
-    # loads viser and MuJoCo, and at idle priority it never takes CPU from the run.
+    # Light imports first: a background viewer waits for the run's first rows, at idle
+    # priority, before it loads viser and MuJoCo (about 1.5 CPU-seconds, once).
     from emorl.experiments.folders import SWEEP_FILE
     from emorl.viewer.live import idle_priority, normal_priority, wait_for_rows
     from emorl.viewer.style import PlaybackStyle
@@ -112,6 +112,8 @@ def view(options: ViewOptions) -> None:
         if options.follow and options.export is None and not (path / SWEEP_FILE).is_file():
             playback = PlaybackStyle()
             wait_for_rows(path, playback.follow_poll_seconds, playback.appear_timeout_seconds)
+        if options.background:  # rows to show: load and serve at normal priority, so the
+            normal_priority()  # URL comes in seconds even with every core busy
         from emorl.viewer.app import export_html, serve
 
         if options.video is not None:
@@ -140,8 +142,6 @@ def view(options: ViewOptions) -> None:
             check_address(options.host, 0)  # the host must be ours; the default port may move
         app = serve(path, host=options.host, port=port, on_run_end=on_run_end,
                     reload_at_idle=options.background)  # fmt: skip
-        if options.background:  # imports done: the page is answered at normal priority,
-            normal_priority()  # only the reloads of the run's rows stay idle
     except KeyboardInterrupt:
         return
     print(f"{PROG}: serving {path} at {app.url} (Ctrl-C to stop)", flush=True)
