@@ -724,7 +724,8 @@ def test_the_step_box_holds_a_default_runs_six_digit_steps(viewer: ViewerApp, br
 
 
 def test_the_keyboard_plays_steps_and_jumps(viewer: ViewerApp, browser, tmp_path):
-    """Space plays and pauses, J and L step, shift+J and L move a second, N jumps to the
+    """Space plays and pauses, J and L or the left and right arrows step, with shift a
+    second, N jumps to the
     next event and shift+N back, 1 to the next decision: pressed in chromium, and the 3D
     view stays where it was (viser's camera keys are left alone)."""
     with _viewer_page(browser, viewer) as (page, app):
@@ -741,8 +742,18 @@ def test_the_keyboard_plays_steps_and_jumps(viewer: ViewerApp, browser, tmp_path
         assert _wait(lambda: app.frame == 101, timeout=10.0), app.frame
         time.sleep(SETTLE_S)
         assert _view_change(page, before, page.screenshot()) < MOVED, "the camera moved"
-        page.keyboard.press("Shift+J")
+        page.keyboard.press("ArrowRight")  # the arrows step too, and leave the camera
+        assert _wait(lambda: app.frame == 102, timeout=10.0), app.frame
+        page.keyboard.press("ArrowLeft")
+        assert _wait(lambda: app.frame == 101, timeout=10.0), app.frame
+        time.sleep(SETTLE_S)
+        assert _view_change(page, before, page.screenshot()) < MOVED, "the arrows turned it"
         second = round(1.0 / app.replay.dt)
+        page.keyboard.press("Shift+ArrowRight")
+        assert _wait(lambda: app.frame == 101 + second, timeout=10.0), app.frame
+        page.keyboard.press("Shift+ArrowLeft")
+        assert _wait(lambda: app.frame == 101, timeout=10.0), app.frame
+        page.keyboard.press("Shift+J")
         assert _wait(lambda: app.frame == 101 - second, timeout=10.0), app.frame
         start = app.frame
         after = min(f for k in ("decision", "death", "collision", "emotion")

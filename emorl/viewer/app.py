@@ -42,7 +42,7 @@ from emorl.viewer.data import (
 from emorl.viewer.defaults import DEFAULT_HOST, DEFAULT_PORT, EXPORT_FPS, EXPORT_MAX_FRAMES
 from emorl.viewer.live import RunWatcher, thread_priority
 from emorl.viewer.page import export_page
-from emorl.viewer.plots import SEEK_LABEL, SEEK_SCRIPT, PlotPanel, inspection, readout
+from emorl.viewer.plots import PAGE_SCRIPT, SEEK_LABEL, PlotPanel, inspection, readout
 from emorl.viewer.scene import CAMERA_MODES, ReplayScene, check_model
 from emorl.viewer.style import EMOTION_RGB, PlaybackStyle, PlotStyle, SceneStyle
 
@@ -63,9 +63,10 @@ KEYS: dict[tuple[str, str | None], tuple[str, str]] = {
     ("4", None): ("Next emotion change", "emotion"),
 }
 """Keyboard commands, (key, modifier) -> (what the command palette shows, what it does): a
-STEP_OPTIONS nudge, play, or a jump (a kind of EVENT_KINDS, or any event). The arrows and
-W A S D Q E are viser's keyboard camera (a press would move the view too), so the
-timeline takes the video players' J K L."""
+STEP_OPTIONS nudge, play, or a jump (a kind of EVENT_KINDS, or any event). The left and
+right arrows step too (shift: a second), through the page script (`plots.ARROW_STEPS`),
+which takes them from viser's keyboard camera; J K L are the video players' keys for the
+same. Up, down and W A S D Q E stay the camera's."""
 CLAIM_SIDES = ("condition a", "condition b")
 """The sweep page's buttons: open a claim's first or second condition."""
 TRAIL_RANGE = (0.0, 600.0, 5.0)
@@ -455,7 +456,7 @@ class View:
         self._seek = gui.add_text(SEEK_LABEL, "")  # hidden by the script: plot clicks
         self._seek.on_update(lambda event: self._seek_click(self._seek.value))
         gui.add_html(
-            f'<img alt="" src="data:," style="display:none" onerror="{html.escape(SEEK_SCRIPT)}">'
+            f'<img alt="" src="data:," style="display:none" onerror="{html.escape(PAGE_SCRIPT)}">'
         )
         panel = gui.add_panel()
         self.plots = PlotPanel(self.client, self.replay, style.plots, panel)
@@ -644,10 +645,15 @@ class View:
     # ------------------------------------------------------------------ showing
 
     def _seek_click(self, value: str) -> None:
-        """A click, drag or double-click on a plot (`plots.SEEK_SCRIPT`): go to the time
-        under it, zoom every plot to the dragged span, or unzoom. The plots share their x
-        range (`PlotPanel.span`), so a fraction of the width names one time."""
+        """An arrow key, or a click, drag or double-click on a plot (`plots.PAGE_SCRIPT`):
+        step, go to the time under it, zoom every plot to the dragged span, or unzoom. The
+        plots share their x range (`PlotPanel.span`), so a fraction of the width names one
+        time."""
         words = value.split("|")[:-1]  # the last word counts the clicks
+        if words[:1] == ["key"]:  # an arrow key (`plots.ARROW_STEPS`)
+            if len(words) == 2 and words[1] in STEP_OPTIONS:
+                self.nudge(words[1])
+            return
         try:
             fractions = [float(w) for w in words if w not in ("zoom", "unzoom")]
         except ValueError:

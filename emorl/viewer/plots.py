@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import contextlib
 import dataclasses
+import json
 
 import numpy as np
 import viser
@@ -73,10 +74,15 @@ PLOT_TABS = {
 EVENT_SCALE = "events"
 """The hidden 0..1 scale the event ticks sit on, one row per kind."""
 SEEK_LABEL = "emorl-plot-seek"
-"""The hidden text box a click on a plot writes to (`SEEK_SCRIPT`)."""
+"""The hidden text box our page script (`PAGE_SCRIPT`) writes the page's clicks, drags
+and arrow keys to."""
+ARROW_STEPS = {"ArrowRight": "+1", "ArrowLeft": "-1"}
+"""The arrow keys the page script takes from viser's keyboard camera, as the STEP_OPTIONS
+nudge each sends; with shift, the same a second (`+1 s`)."""
 DRAG_PX = 5
 """Pixels a press must move before its release is a zoom rather than a click."""
-SEEK_SCRIPT = """(() => { if (window.emorlSeek) return; window.emorlSeek = true;
+PAGE_SCRIPT = (
+    """(() => { if (window.emorlSeek) return; window.emorlSeek = true;
   const box = () => {
     const label = [...document.querySelectorAll('label')]
       .find(l => l.textContent.trim() === 'LABEL');
@@ -100,15 +106,27 @@ SEEK_SCRIPT = """(() => { if (window.emorlSeek) return; window.emorlSeek = true;
   document.addEventListener('click', event => { const o = over(event);
     if (o && !dragged) send(at(o, event)); dragged = false; }, true);
   document.addEventListener('dblclick', event => { if (over(event)) send('unzoom'); }, true);
+  const arrows = ARROWS, typing = /^(INPUT|TEXTAREA|SELECT)$/;
+  window.addEventListener('keydown', event => { const t = event.target;
+    if (!(event.key in arrows) || event.ctrlKey || event.altKey || event.metaKey) return;
+    if (t && (typing.test(t.tagName) || t.isContentEditable
+              || (t.getAttribute && t.getAttribute('role') === 'slider'))) return;
+    event.stopPropagation(); event.preventDefault();
+    send('key|' + arrows[event.key] + (event.shiftKey ? ' s' : '')); }, true);
   setInterval(() => { const found = box();
     if (found && found.row.style.display !== 'none') found.row.style.display = 'none'; }, 300);
-})()""".replace("LABEL", SEEK_LABEL).replace("DRAG_PX", str(DRAG_PX))
+})()""".replace("LABEL", SEEK_LABEL)
+    .replace("DRAG_PX", str(DRAG_PX))
+    .replace("ARROWS", json.dumps(ARROW_STEPS))
+)
 """Our small client addition (viser's plot handles have no click or zoom callback): a
 click on any plot writes where it landed, as a fraction of the plot's width, a drag
-across one writes `zoom|from|to` (fractions), and a double-click writes `unzoom`, each
-with a count, to the hidden text box `SEEK_LABEL`, which viser sends to the server like
-any input. It runs from an image's onerror in viser's HTML element (viser inserts HTML
-without running its scripts)."""
+across one writes `zoom|from|to` (fractions), a double-click writes `unzoom`, and the
+left and right arrows (outside a text box or slider) write `key|NUDGE`, each with a
+count, to the hidden text box `SEEK_LABEL`, which viser sends to the server like any
+input. The arrows are taken before viser's keyboard camera sees them (a hotkey would
+step and turn the view at once). It runs from an image's onerror in viser's HTML
+element (viser inserts HTML without running its scripts)."""
 
 SYNC_KEY = "emorl-plots"
 """uPlot cursor-sync group: hovering one plot shows the same time on all."""
