@@ -437,10 +437,11 @@ def _steps_as_values(table, schema) -> list[dict]:
 
 
 def test_live_run_is_followed_until_the_user_scrubs_back(
-    run_folder: Path, tmp_path: Path, monkeypatch
+    run_folder: Path, tmp_path: Path, monkeypatch, browser
 ):
     """Replays a finished run's rows through the real writer, as a run in progress would;
-    the reloads run at idle CPU priority, the page's side at normal priority."""
+    ticking *Follow live end* in chromium follows again; the reloads run at idle CPU
+    priority, the page's side at normal priority."""
     from emorl.mind.behaviours import BEHAVIOURS
     from emorl.viewer import app as viewer_app
 
@@ -468,22 +469,32 @@ def test_live_run_is_followed_until_the_user_scrubs_back(
     waited.join(timeout=LIVE_TIMEOUT_S)
     assert not waited.is_alive(), "wait_for_rows did not see the first part"
     style = ViewerStyle(playback=PlaybackStyle(follow_poll_seconds=LIVE_POLL_S))
-    with _served_view(live, style=style, reload_at_idle=True) as viewer:
-        assert viewer.replay.running and viewer.following
-        assert viewer.frame == 2 * LIVE_CHUNK - 1
-        for row in rows[2 * LIVE_CHUNK : 4 * LIVE_CHUNK]:
-            writer.append(row)
-        assert _wait(lambda: viewer.replay.n == 4 * LIVE_CHUNK), "new parts were not loaded"
-        assert _wait(lambda: viewer.frame == 4 * LIVE_CHUNK - 1), "the view left the live end"
-        viewer.set_frame(10)  # the user scrubs back: stay there while the run goes on
-        assert not viewer.following
-        for row in rows[4 * LIVE_CHUNK :]:
-            writer.append(row)
-        writer.close_all()
-        assert _wait(lambda: not viewer.replay.running), "the finished run was not reloaded"
-        assert viewer.replay.n == len(rows) and viewer.frame == 10
-        assert policies and set(policies) == {os.SCHED_IDLE}, policies
-        assert os.sched_getscheduler(0) == os.SCHED_OTHER
+    served = serve(live, port=0, style=style, reload_at_idle=True)
+    try:
+        with _viewer_page(browser, served) as (page, viewer):
+            assert viewer.replay.running and viewer.following
+            assert viewer.frame == 2 * LIVE_CHUNK - 1
+            for row in rows[2 * LIVE_CHUNK : 4 * LIVE_CHUNK]:
+                writer.append(row)
+            assert _wait(lambda: viewer.replay.n == 4 * LIVE_CHUNK), "new parts not loaded"
+            assert _wait(lambda: viewer.frame == 4 * LIVE_CHUNK - 1), "it left the live end"
+            viewer.set_frame(10)  # the user scrubs back: stay there while the run goes on
+            assert not viewer.following
+            box = page.get_by_role("checkbox", name="Follow live end")
+            assert _wait(lambda: not box.is_checked(), timeout=10.0), "the box stayed ticked"
+            box.click()  # ticking it in the page follows the live end again
+            assert _wait(lambda: viewer.following and viewer.frame == 4 * LIVE_CHUNK - 1)
+            viewer.set_frame(10)
+            for row in rows[4 * LIVE_CHUNK :]:
+                writer.append(row)
+            writer.close_all()
+            assert _wait(lambda: not viewer.replay.running), "the finished run was not reloaded"
+            assert viewer.replay.n == len(rows) and viewer.frame == 10
+            page.screenshot(path=str(tmp_path / "live.png"))
+    finally:
+        served.close()
+    assert policies and set(policies) == {os.SCHED_IDLE}, policies
+    assert os.sched_getscheduler(0) == os.SCHED_OTHER
 
 
 def test_launch_background_serves_the_run(run_folder: Path):
