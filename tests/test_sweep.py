@@ -356,3 +356,27 @@ def test_a_sweep_run_in_parts_by_seed_range_reports_as_the_whole_sweep(tmp_path)
     text = str(stop.value.code)
     assert "seed 0 is also in" in text and "--first-seed" in text and "\n" not in text
     assert merged.read_bytes() == before
+
+
+def test_a_sweep_stopped_on_one_machine_is_continued_on_another_from_its_data(tmp_path):
+    """`--done` skips what a data file holds finished: the second part runs only the
+    unfinished trial, and the two parts' data report as the whole sweep, byte for byte."""
+    changes = dict(set=("duration=6", "figures=false", "curve_window=2"), backend="serial")
+    whole = sweep(tiny(tmp_path / "whole", "tiny", seeds=2, **changes))
+    stopped = sweep(tiny(tmp_path / "first", "tiny", seeds=2, **changes))
+    (stopped / "trials" / folder_name("selection=random") / "seed-1" / "status.json").unlink()
+    first = tmp_path / "first.json"
+    main(["report", str(stopped), "--data", str(first), "--out", str(tmp_path / "r1")])
+    assert len(json.loads(first.read_text())["failed"]) == 1  # not run yet, as if stopped
+    rest = sweep(tiny(tmp_path / "rest", "tiny", seeds=2, done=(str(first),), **changes))
+    listed = json.loads((rest / "sweep.json").read_text())["trials"]
+    assert [(t["condition"], t["seed"]) for t in listed] == [("selection=random", 1)]
+    second = tmp_path / "second.json"
+    main(["report", str(rest), "--data", str(second), "--out", str(tmp_path / "r2")])
+    main(["report", str(first), str(second), "--out", str(tmp_path / "m")])
+    main(["report", str(whole), "--out", str(tmp_path / "w")])
+    for name in ("report.md", "report.html"):
+        assert (tmp_path / "m" / name).read_bytes() == (tmp_path / "w" / name).read_bytes()
+    with pytest.raises(SystemExit) as stop:
+        main(["sweep", "--out", str(tmp_path / "x"), "--grid", "duration=5", "--done", "nope.json"])
+    assert "--done nope.json: no such file" in str(stop.value.code)

@@ -575,25 +575,33 @@ UNRECORDED_KERNELS = "unrecorded"
 
 
 def gather_parts(sources: list[Path], cfg: ReportConfig = ReportConfig()) -> Evidence:
-    """The evidence of one sweep, or of a sweep run in parts by seed range
-    (`emorl sweep --first-seed`): each part's data file merged into one, every condition's
-    trials and claim 6's counts in seed order. A trial in two parts is refused."""
+    """The evidence of one sweep, or of a sweep run in parts (by seed range, `emorl sweep
+    --first-seed`, or continued elsewhere, `--done`): each part's data file merged into
+    one, every condition's trials and claim 6's counts in seed order. A trial unfinished
+    in one part and finished in another counts as finished; one finished in two parts is
+    refused."""
     if len(sources) == 1:
         return gather(sources[0], cfg)
     parts = [gather(Path(source), cfg) for source in sources]
+    finished = {(t["condition"], int(t["seed"])) for p in parts for t in p.trials
+                if "summary" in t}  # fmt: skip
     seen: dict[tuple[str, int], Path] = {}
-    by_condition: dict[str, list[dict[str, Any]]] = {}
+    by_condition: dict[str, dict[tuple[str, int], dict[str, Any]]] = {}
     traces: dict[str, list[dict[str, float]]] = {}
     for source, part in zip(sources, parts, strict=True):
         for item in part.trials:
             key = (item["condition"], int(item["seed"]))
+            if "summary" not in item:  # unfinished: unless a part finished it, the last says why
+                if key not in finished:
+                    by_condition.setdefault(key[0], {})[key] = item
+                continue
             if key in seen:
                 raise records.RunFolderError(
                     f"{source}: {key[0]} seed {key[1]} is also in {seen[key]}; merge parts"
-                    " that ran different seeds (emorl sweep --first-seed)"
+                    " that ran different seeds (emorl sweep --first-seed, --done)"
                 )
             seen[key] = Path(source)
-            by_condition.setdefault(item["condition"], []).append(item)
+            by_condition.setdefault(key[0], {})[key] = item
         for condition, counts in part.traces.items():
             if counts and not all("seed" in c for c in counts):
                 raise records.RunFolderError(
@@ -602,7 +610,7 @@ def gather_parts(sources: list[Path], cfg: ReportConfig = ReportConfig()) -> Evi
                 )
             traces.setdefault(condition, []).extend(counts)
     trials = [item for items in by_condition.values()
-              for item in sorted(items, key=lambda i: int(i["seed"]))]  # fmt: skip
+              for item in sorted(items.values(), key=lambda i: int(i["seed"]))]  # fmt: skip
     traces = {c: sorted(v, key=lambda t: int(t["seed"])) for c, v in traces.items()}
     names = list(dict.fromkeys(part.name for part in parts))
     kernels = sorted({k for part in parts for k in part.kernels})

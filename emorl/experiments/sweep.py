@@ -79,6 +79,11 @@ class SweepConfig:
     physics: PhysicsName = "mujoco"
     """Every trial's physics backend, 'mujoco' or 'warp' (a condition's own `physics`
     wins)."""
+    done: tuple[str, ...] = ()
+    """Report data files (`emorl report SWEEP --data FILE`) of earlier parts of this sweep:
+    the trials they hold finished are not run again, nor listed in this folder, so a sweep
+    stopped on one machine is continued on another and the parts' data merged by `emorl
+    report`."""
     record_seeds: tuple[int, ...] = ()
     """Seeds whose rollouts and figures are kept; empty: every trial as its condition says.
     1000 full rollouts are gigabytes: keep a few."""
@@ -425,6 +430,22 @@ def finished_result(trial: Trial) -> dict[str, Any] | None:
             "summary": summary}  # fmt: skip
 
 
+def finished_elsewhere(data_files: tuple[str, ...]) -> set[tuple[str, int]]:
+    """The (condition, seed) of every finished trial in report data files (`--done`)."""
+    from emorl.experiments.report import ReportConfig, read_data
+
+    held = set()
+    for name in data_files:
+        path = Path(name)
+        if not path.is_file():
+            raise ValueError(f"--done {name}: no such file; give a file written by emorl"
+                             " report --data")  # fmt: skip
+        for item in read_data(path, ReportConfig()).trials:
+            if "summary" in item:
+                held.add((item["condition"], int(item["seed"])))
+    return held
+
+
 def batches(trials: list[Trial], size: int, workers: int) -> list[list[Trial]]:
     """Pack trials into batches: those that can share one (`run.batch_key`), in plan order,
     split evenly into batches of at most `size`, and into at least `workers` batches where
@@ -533,6 +554,9 @@ def sweep(spec: SweepConfig) -> Path:
     from tqdm import tqdm
 
     trials = plan(spec)
+    if spec.done:
+        held = finished_elsewhere(spec.done)
+        trials = [t for t in trials if (t.condition, t.seed) not in held]
     root = Path(spec.out)
     grid = conditions(spec)
     _protect(root, spec, grid)
