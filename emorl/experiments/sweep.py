@@ -177,7 +177,7 @@ LOOPBACK = "127.0.0.1"
 """Where a local Ray is asked to listen (it still opens some ports on every interface)."""
 
 SWEEP_OWNED = {
-    "seed": "the sweep gives each condition the seeds --first-seed .. + --seeds - 1",
+    "seed": "the sweep gives each condition --seeds seeds from --first-seed on",
     "out": "the sweep puts each trial in its own folder under --out",
     "overwrite": "the sweep decides which trials to rerun (unfinished ones)",
     "progress": "the sweep shows one progress bar for all its trials",
