@@ -243,10 +243,11 @@ def test_a_crafted_sweep_json_cannot_reach_outside_the_sweep(tmp_path):
     assert "outside the sweep folder" in str(stop.value.code)
 
 
-@pytest.mark.parametrize("stop", ["ctrl-c", "kill"])
+@pytest.mark.parametrize("stop", ["ctrl-c", "kill", "kill-int"])
 def test_ctrl_c_stops_a_process_sweep_in_one_line_and_keeps_what_finished(tmp_path, stop):
     """Ctrl-C reaches the sweep and its worker processes (one process group, as from a
-    terminal), and `kill` (SIGTERM to the sweep alone) stops it the same way: finished
+    terminal); `kill` (SIGTERM to the sweep alone) and `kill -INT` (SIGINT to the sweep
+    alone, which once left the workers running) stop it the same way: finished
     trials keep their bytes, running ones say interrupted, the command prints one line,
     and no worker outlives it."""
     import os
@@ -265,7 +266,7 @@ def test_ctrl_c_stops_a_process_sweep_in_one_line_and_keeps_what_finished(tmp_pa
         start_new_session=True,
         # `kill`: started as a script's background job is, with SIGINT ignored
         preexec_fn=lambda: signal.signal(
-            signal.SIGINT, signal.SIG_DFL if stop == "ctrl-c" else signal.SIG_IGN
+            signal.SIGINT, signal.SIG_IGN if stop == "kill" else signal.SIG_DFL
         ),
     )  # fmt: skip
     short = [root / "trials" / "duration=2" / f"seed-{s}" / "summary.json" for s in (0, 1, 2)]
@@ -281,6 +282,8 @@ def test_ctrl_c_stops_a_process_sweep_in_one_line_and_keeps_what_finished(tmp_pa
     assert workers
     if stop == "ctrl-c":
         os.killpg(child.pid, signal.SIGINT)
+    elif stop == "kill-int":
+        os.kill(child.pid, signal.SIGINT)
     else:
         os.kill(child.pid, signal.SIGTERM)
     _, stderr = child.communicate(timeout=60)  # the queued 600 s trials never start

@@ -356,6 +356,8 @@ def _stop_worker(signum, frame) -> None:
     """A worker's SIGINT: stop the running batch as Ctrl-C does (its trials keep their rows
     and say where they stopped), and start no other. Installed by the worker itself: a
     sweep started as a background job inherits SIGINT ignored."""
+    if _STOPPED.is_set():  # already stopping (Ctrl-C's SIGINT, then the sweep's): let it
+        return
     _STOPPED.set()
     raise KeyboardInterrupt
 
@@ -484,7 +486,7 @@ def _processes(work, threads: int, workers: int, progress) -> Iterator[list[dict
     with context.Manager() as manager, ProcessPoolExecutor(workers, mp_context=context) as pool:
         queue = manager.Queue()
         pending = {pool.submit(run_trials, batch, threads, queue.put) for batch in work}
-        previous = _terminate_like_ctrl_c(pool)
+        previous = _stop_workers_on_signal(pool)
         try:
             while pending:
                 done, pending = wait(pending, timeout=0.5, return_when=FIRST_COMPLETED)
@@ -497,26 +499,32 @@ def _processes(work, threads: int, workers: int, progress) -> Iterator[list[dict
                 future.cancel()
             raise
         finally:
-            if previous is not None:
-                signal.signal(signal.SIGTERM, previous)
+            for signum, handler in previous.items():
+                signal.signal(signum, handler)
 
 
-def _terminate_like_ctrl_c(pool) -> Any:
-    """A sweep told to stop (SIGTERM, as `kill` sends) stops as after Ctrl-C: its workers
-    get SIGINT, so each running trial keeps its rows and says where it stopped, and the
-    sweep ends. Without this the workers, in their own processes, ran on orphaned and
-    wrote beside the rerun that resumed the sweep."""
+def _stop_workers_on_signal(pool) -> dict[int, Any]:
+    """A sweep told to stop, by `kill` (SIGTERM) or by a SIGINT that reached it alone (not
+    its process group, as a terminal's Ctrl-C does), stops as after Ctrl-C: its workers get
+    SIGINT, so each running trial keeps its rows and says where it stopped, and the sweep
+    ends. Without this the workers, in their own processes, ran on to their batches' end
+    after the sweep had said it was interrupted. A SIGINT the sweep was started ignoring
+    (a script's background job) stays ignored. Returns the handlers before, to restore."""
     if threading.current_thread() is not threading.main_thread():
-        return None  # signal handlers belong to the main thread
+        return {}  # signal handlers belong to the main thread
+    wanted = [signal.SIGTERM]
+    if signal.getsignal(signal.SIGINT) is not signal.SIG_IGN:
+        wanted.append(signal.SIGINT)
 
     def stop(signum, frame):
-        signal.signal(signal.SIGTERM, signal.SIG_DFL)  # a second SIGTERM kills at once
+        for each in wanted:  # a second signal kills at once
+            signal.signal(each, signal.SIG_DFL)
         for process in list(pool._processes.values()):  # the pool's workers (no public API)
             with contextlib.suppress(ProcessLookupError):
                 os.kill(process.pid, signal.SIGINT)
         raise KeyboardInterrupt
 
-    return signal.signal(signal.SIGTERM, stop)  # the handler before, restored at the end
+    return {each: signal.signal(each, stop) for each in wanted}
 
 
 def _ray(work, threads: int, workers: int, address: str, progress):

@@ -505,7 +505,6 @@ class PlotPanel:
             return
         self._sent = drawn
         paged = span != self.span
-        self.span = span
         with self.server.atomic():
             for key, chart in self.charts.items():
                 handle = self.handles[key]
@@ -516,6 +515,7 @@ class PlotPanel:
                         self.ranges[key] = wanted
                         handle.scales = chart_scales(chart, wanted, span)
                     handle.data = data
+        self.span = span  # last: `span` is what every plot already shows
 
 
 def readout(replay: Replay, frame: int) -> str:
