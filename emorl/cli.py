@@ -8,8 +8,11 @@ option and what is allowed (`emorl.options`).
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
+import signal
 import sys
+import threading
 from pathlib import Path
 from typing import Annotated, Any, Union
 
@@ -165,6 +168,25 @@ def fidelity_command(options: Any) -> None:
     sys.exit(fidelity_main(options))
 
 
+@contextlib.contextmanager
+def _kill_stops_like_ctrl_c():
+    """`kill` (SIGTERM) stops a command as Ctrl-C does: a run keeps its rows and says where
+    it stopped, instead of dying with its status left at "running"."""
+    if threading.current_thread() is not threading.main_thread():
+        yield  # signal handlers belong to the main thread
+        return
+
+    def stop(signum, frame):
+        signal.signal(signal.SIGTERM, signal.SIG_DFL)  # a second SIGTERM kills at once
+        raise KeyboardInterrupt
+
+    previous = signal.signal(signal.SIGTERM, stop)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+
+
 def main(argv: list[str] | None = None) -> None:
     """`emorl COMMAND [options]`: parse, run the command; every failure is one line."""
     argv = sys.argv[1:] if argv is None else list(argv)
@@ -174,7 +196,8 @@ def main(argv: list[str] | None = None) -> None:
     try:
         union, handlers = commands()
         options = parse(union, argv, prog=PROG, description=DESCRIPTION)
-        handlers[type(options)](options)
+        with _kill_stops_like_ctrl_c():
+            handlers[type(options)](options)
     except KeyboardInterrupt:  # Ctrl-C outside a run's loop (a run keeps its partial summary)
         sys.exit(f"{name}: interrupted; what finished is kept, and a rerun resumes")
     except BrokenPipeError:  # `emorl run --help | head`: the reader left; nothing to say

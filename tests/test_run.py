@@ -261,7 +261,10 @@ def test_overwrite_replaces_a_run_only_once_the_new_one_has_finished(tmp_path):
     assert sorted(p.name for p in tmp_path.iterdir()) == ["run"]
 
 
-def test_ctrl_c_stops_a_run_cleanly_with_a_partial_summary(tmp_path):
+@pytest.mark.parametrize("stop", [signal.SIGINT, signal.SIGTERM], ids=["ctrl-c", "kill"])
+def test_ctrl_c_stops_a_run_cleanly_with_a_partial_summary(tmp_path, stop):
+    """Ctrl-C, and `kill` alike (which once left the status at "running"), stop a run with
+    one line, its rows kept and a partial summary."""
     folder = tmp_path / "interrupted"
     command = [sys.executable, "-m", "emorl.cli", "run", "--out", str(folder), "--duration",
                "600", "--chunk-rows", "50", "--no-progress", "--no-figures"]  # fmt: skip
@@ -279,7 +282,7 @@ def test_ctrl_c_stops_a_run_cleanly_with_a_partial_summary(tmp_path):
     else:
         child.kill()
         pytest.fail("the run wrote no rows in 60 s")
-    child.send_signal(signal.SIGINT)
+    child.send_signal(stop)
     _, stderr = child.communicate(timeout=60)
     assert child.returncode == 1
     assert len(stderr.strip().splitlines()) == 1 and "interrupted at t = " in stderr, stderr
