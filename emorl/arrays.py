@@ -129,6 +129,26 @@ def namespace(x: Any) -> Any:
     return array_api_compat.array_namespace(x)
 
 
+def move(obj: Any, xp: Any, device: Any = None) -> None:
+    """Every numpy array among `obj`'s attributes, as an array of namespace `xp` on `device`
+    (the same values and dtypes): the rules and the mind build their state from configs in
+    numpy, then `to(xp, device)` moves it where the batch runs."""
+    if xp is NUMPY:
+        return
+    for name, value in list(vars(obj).items()):
+        if isinstance(value, np.ndarray):
+            setattr(obj, name, xp.asarray(np.ascontiguousarray(value), device=device))
+
+
+def to_numpy(x: Any) -> np.ndarray:
+    """A numpy copy, on the host, of an array of any namespace and device."""
+    if isinstance(x, np.ndarray | np.generic):
+        return np.array(x)
+    import array_api_compat
+
+    return np.from_dlpack(array_api_compat.to_device(x, "cpu")).copy()
+
+
 # --------------------------------------------------------------------------- random numbers
 
 
@@ -144,6 +164,25 @@ def _splitmix(z: np.ndarray) -> np.ndarray:
     return z ^ (z >> np.uint64(31))
 
 
+def _signed(value: np.uint64) -> int:
+    """A 64-bit constant as the int64 with the same bits (torch has no uint64 arithmetic)."""
+    return int(value) - (1 << 64) if int(value) >= 1 << 63 else int(value)
+
+
+def _shift_right(z: Any, bits: int) -> Any:
+    """The logical right shift of int64 bit patterns (an arithmetic shift, then the sign
+    bits it copied in cleared)."""
+    return (z >> bits) & ((1 << (64 - bits)) - 1)
+
+
+def _splitmix_signed(z: Any) -> Any:
+    """`_splitmix` on int64 arrays holding the same bits: multiplication wraps modulo 2**64
+    in two's complement, so every bit of the result is the same."""
+    z = (z ^ _shift_right(z, 30)) * _signed(_MIX1)
+    z = (z ^ _shift_right(z, 27)) * _signed(_MIX2)
+    return z ^ _shift_right(z, 31)
+
+
 class Random:
     """Counter-based random numbers: one independent stream per robot.
 
@@ -151,54 +190,91 @@ class Random:
     key + n * increment, which is exactly SplitMix64's sequence started at the robot's key.
     A robot's numbers depend on its key and on how many it has drawn, nothing else, so
     drawing for a whole batch at once, or for a subset (`rows`), gives each robot what it
-    would draw alone. Draws are made on the host and are cheap: a dozen array operations
-    for the whole batch.
+    would draw alone. Draws are cheap: a dozen array operations for the whole batch, on
+    numpy arrays, or (`to`) on another namespace's device, where the same bits are drawn
+    in int64 arithmetic.
     """
 
     def __init__(self, seeds: Sequence[np.random.SeedSequence]):
         self.keys = np.array([s.generate_state(1, np.uint64)[0] for s in seeds], np.uint64)
         self.drawn = np.zeros(len(seeds), dtype=np.uint64)
         """How many numbers each robot has drawn so far."""
-        self._steps: dict[int, np.ndarray] = {}
+        self.xp: Any = NUMPY
+        self._steps: dict[int, Any] = {}
         """n -> the increments of draws 1..n, made once per size."""
+
+    def to(self, xp: Any, device: Any = None) -> Random:
+        """Draw on another array namespace (torch), on `device`: the same numbers, the
+        streams held there as int64 bit patterns."""
+        if xp is NUMPY:
+            return self
+        self.keys = xp.asarray(self.keys.view(np.int64), device=device)
+        self.drawn = xp.asarray(self.drawn.view(np.int64), device=device)
+        self.xp, self._steps = xp, {}
+        return self
 
     def __len__(self) -> int:
         return len(self.keys)
 
-    def uniform(self, n: int, rows: np.ndarray | None = None) -> np.ndarray:
+    def _increments(self, n: int) -> Any:
+        if n not in self._steps:
+            steps = np.arange(1, n + 1, dtype=np.uint64) * _GOLDEN
+            if self.xp is not NUMPY:
+                device = self.xp.asarray(self.keys).device
+                steps = self.xp.asarray(steps.view(np.int64), device=device)
+            self._steps[n] = steps
+        return self._steps[n]
+
+    def _unit(self, states: Any) -> Any:
+        """Floats in [0, 1) from SplitMix64 states: the top 53 bits of each output."""
+        if self.xp is NUMPY:
+            return (_splitmix(states) >> _MANTISSA_SHIFT).astype(np.float64) * _UNIT
+        bits = _shift_right(_splitmix_signed(states), int(_MANTISSA_SHIFT))
+        return self.xp.astype(bits, self.xp.float64) * _UNIT
+
+    def _golden(self) -> Any:
+        return _GOLDEN if self.xp is NUMPY else _signed(_GOLDEN)
+
+    def uniform(self, n: int, rows: Any = None) -> Any:
         """(robots, n) float64 in [0, 1): the next n numbers of each robot in `rows` (all
         robots if None; an index array otherwise), advancing only those robots' streams."""
         keys = self.keys if rows is None else self.keys[rows]
         start = self.drawn if rows is None else self.drawn[rows]
-        if n not in self._steps:
-            self._steps[n] = np.arange(1, n + 1, dtype=np.uint64) * _GOLDEN
-        states = (keys + start * _GOLDEN)[:, None] + self._steps[n]
+        states = (keys + start * self._golden())[:, None] + self._increments(n)
         if rows is None:
-            self.drawn += np.uint64(n)
+            self.drawn += np.uint64(n) if self.xp is NUMPY else n
         else:
-            self.drawn[rows] = start + np.uint64(n)
-        return (_splitmix(states) >> _MANTISSA_SHIFT).astype(np.float64) * _UNIT
+            self.drawn[rows] = start + (np.uint64(n) if self.xp is NUMPY else n)
+        return self._unit(states)
 
-    def uniform_each(self, counts: np.ndarray, rows: np.ndarray) -> np.ndarray:
+    def uniform_each(self, counts: Any, rows: Any) -> Any:
         """(robots, max(counts)) float64 in [0, 1): the next counts[k] numbers of robot
         rows[k] in row k (entries past a robot's count are not its numbers: ignore them),
         advancing each robot's stream by its own count only."""
-        counts = np.asarray(counts, dtype=np.uint64)
-        n = int(counts.max(initial=0))
+        xp = self.xp
+        if xp is NUMPY:
+            counts = np.asarray(counts, dtype=np.uint64)
+            n = int(counts.max(initial=0))
+        else:
+            counts = xp.astype(counts, xp.int64)
+            n = int(xp.max(counts)) if counts.shape[0] else 0
         keys, start = self.keys[rows], self.drawn[rows]
-        offsets = np.arange(1, n + 1, dtype=np.uint64) * _GOLDEN
-        states = (keys + start * _GOLDEN)[:, None] + offsets
+        states = (keys + start * self._golden())[:, None] + self._increments(n)
         self.drawn[rows] = start + counts
-        return (_splitmix(states) >> _MANTISSA_SHIFT).astype(np.float64) * _UNIT
+        return self._unit(states)
 
-    def integers(self, high: np.ndarray | int, n: int, rows: np.ndarray | None = None):
+    def integers(self, high: Any, n: int, rows: Any = None) -> Any:
         """(robots, n) int64 uniform in 0 .. high - 1 (`high` per robot or shared): one
         uniform number each, scaled and floored."""
+        xp = self.xp
         u = self.uniform(n, rows)
-        high = np.asarray(high, dtype=np.float64)
-        return np.minimum(np.floor(u * high.reshape(-1, 1)), high.reshape(-1, 1) - 1).astype(
-            np.int64
-        )
+        if xp is NUMPY:
+            high = np.asarray(high, dtype=np.float64)
+            return np.minimum(np.floor(u * high.reshape(-1, 1)), high.reshape(-1, 1) - 1).astype(
+                np.int64
+            )
+        high = xp.reshape(xp.asarray(high, dtype=xp.float64, device=u.device), (-1, 1))
+        return xp.astype(xp.minimum(xp.floor(u * high), high - 1), xp.int64)
 
 
 # --------------------------------------------------------------------------- tables and grids

@@ -29,13 +29,18 @@ class One:
         extra = {} if xp is None else {"xp": xp}
         self.batch = QLearner([cfg], n_inputs, n_actions, learner_random([seed]), **extra)
         self.w1 = self.batch.w1
+        self.xp = self.batch.xp
+
+    def _on(self, *arrays):
+        """numpy arguments as arrays of the learner's namespace."""
+        return [self.xp.asarray(np.asarray(a)) for a in arrays]
 
     def values(self, x):
-        return self.batch.values(np.array([0]), np.asarray(x)[None])[0]
+        return np.asarray(self.batch.values(*self._on([0], np.asarray(x)[None])))[0]
 
     def _experience(self, x, action, reward, y, seconds):
-        return (np.array([0]), np.asarray(x)[None], np.array([action]), np.array([reward]),
-                np.asarray(y)[None], np.array([seconds]))  # fmt: skip
+        return self._on([0], np.asarray(x)[None], [action], [reward], np.asarray(y)[None],
+                        [seconds])  # fmt: skip
 
     def update(self, x, action, reward, y, seconds=0.0):
         return float(self.batch.update(*self._experience(x, action, reward, y, seconds))[0])
@@ -44,11 +49,12 @@ class One:
         return float(self.batch.learn(*self._experience(x, action, reward, y, seconds))[0])
 
     def backup(self, reward, next_value, seconds):
-        args = np.array([reward]), np.array([next_value]), np.array([seconds])
-        return float(self.batch.backup(np.array([0]), *args)[0])
+        args = self._on([reward], [next_value], [seconds])
+        return float(self.batch.backup(*self._on([0]), *args)[0])
 
     def select(self, q, rng):
-        return int(self.batch.select(np.array([0]), np.asarray(q)[None], rng.random(1))[0])
+        args = self._on([0], np.asarray(q)[None], rng.random(1))
+        return int(self.batch.select(*args)[0])
 
     def state_dict(self):
         return {name: value[0] for name, value in self.batch.state_dict().items()}

@@ -18,7 +18,7 @@ from typing import Any, Literal
 
 import numpy as np
 
-from emorl.arrays import namespace, per_robot
+from emorl.arrays import move, namespace, per_robot
 from emorl.world.sensing import light_level
 
 BEHAVIOURS = ("avoid", "seek", "wall")
@@ -89,6 +89,13 @@ class Behaviours:
         self.front = np.flatnonzero(self.cos > np.abs(self.sin))
         self.full, self.ir_max = full_speed, ir_max
         self.dark, self.bright = light_dark, light_bright
+        self.device: Any = None
+
+    def to(self, xp: Any, device: Any = None) -> Behaviours:
+        """Run on another array namespace's device (torch): the parameters move there."""
+        move(self, xp, device)
+        self.device = device
+        return self
 
     def light_seen(self, light: Any) -> Any:
         """(B,) a lit lamp is in view of some sensor."""
@@ -107,7 +114,7 @@ class Behaviours:
         only the behaviours some robot runs are evaluated.
         """
         xp = namespace(obs["ir"])
-        forward = turn = xp.zeros(behaviour.shape[0])
+        forward = turn = xp.zeros(behaviour.shape[0], dtype=xp.float64, device=self.device)
         for index, name in enumerate(BEHAVIOURS):
             robots = behaviour == index
             if xp.any(robots):

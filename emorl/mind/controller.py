@@ -11,12 +11,13 @@ hold several conditions; each factor becomes a per-robot mask or number here.
 from __future__ import annotations
 
 import dataclasses
+import math
 from collections.abc import Mapping, Sequence
-from typing import Literal
+from typing import Any, Literal
 
 import numpy as np
 
-from emorl.arrays import NUMPY, Random, per_robot, seed_streams, shared
+from emorl.arrays import NUMPY, Random, move, per_robot, seed_streams, shared
 from emorl.mind.behaviours import (
     AVOID,
     BEHAVIOURS,
@@ -257,19 +258,33 @@ class Mind:
                      "death_reward"):  # fmt: skip
             setattr(self, name, per_robot(c, name))
         self.n = n
+        self.xp: Any = NUMPY
+        self.device: Any = None
         self.reset()
 
+    def to(self, xp: Any, device: Any = None) -> Mind:
+        """Run on another array namespace's device (torch, beside a GPU physics): every
+        robot's state moves there, and `act` then takes and gives arrays of `xp`. The same
+        numbers to rounding (torch's `tanh` and `exp` may differ from numpy's in the last
+        bit), not bit for bit."""
+        move(self, xp, device)
+        for part in (self.sensations, self.emotions, self.behaviours, self.learner):
+            part.to(xp, device)
+        self.random.to(xp, device)
+        self.xp, self.device = xp, device
+        return self
+
     def reset(self) -> None:
-        n = self.n
+        n, xp, device = self.n, self.xp, self.device
         self.sensations.reset()
         self.emotions.reset()
-        self.choice = np.full(n, -1)
-        self.start_state = np.zeros((n, len(SENSATIONS)))
-        self.start_dominant = np.full(n, NEUTRAL)
-        self.start_intensity = np.zeros(n)
-        self.steps_in_choice = np.zeros(n, dtype=np.int64)
-        self.reward_sum = np.zeros(n)
-        self.q = np.full((n, self.n_choices), np.nan)
+        self.choice = xp.full(n, -1, dtype=xp.int64, device=device)
+        self.start_state = xp.zeros((n, len(SENSATIONS)), dtype=xp.float64, device=device)
+        self.start_dominant = xp.full(n, NEUTRAL, dtype=xp.int64, device=device)
+        self.start_intensity = xp.zeros(n, dtype=xp.float64, device=device)
+        self.steps_in_choice = xp.zeros(n, dtype=xp.int64, device=device)
+        self.reward_sum = xp.zeros(n, dtype=xp.float64, device=device)
+        self.q = xp.full((n, self.n_choices), math.nan, dtype=xp.float64, device=device)
 
     def sensation_reward(self, s: np.ndarray) -> np.ndarray:
         """(B,) a monolithic reward from the raw sensations, clipped to [-1, 1]."""
@@ -277,22 +292,20 @@ class Mind:
             self.reward_eating * s[:, EATING]
             - self.reward_pain * s[:, PAIN]
             - self.reward_restlessness * s[:, RESTLESSNESS]
-            - self.reward_hunger * np.maximum(s[:, HUNGER] - self.hunger_free, 0.0)
+            - self.reward_hunger * self.xp.maximum(s[:, HUNGER] - self.hunger_free, 0.0)
         )
-        return NUMPY.clip(value, -1.0, 1.0)
+        return self.xp.clip(value, -1.0, 1.0)
 
     def triggered(self, dominant: np.ndarray, intensity: np.ndarray) -> np.ndarray:
         """(B,) whether each robot re-evaluates its behaviour now, by its trigger."""
-        n = self.steps_in_choice
+        xp, n = self.xp, self.steps_in_choice
         emotion = (n >= self.min_steps) & (
             (n >= self.max_steps)
             | (dominant != self.start_dominant)
-            | (np.abs(intensity - self.start_intensity) > self.intensity_change)
+            | (xp.abs(intensity - self.start_intensity) > self.intensity_change)
         )
         interval = n >= self.interval_steps
-        by_trigger = NUMPY.where(
-            self.trigger == EMOTION, emotion, interval | (self.trigger == STEP)
-        )
+        by_trigger = xp.where(self.trigger == EMOTION, emotion, interval | (self.trigger == STEP))
         return (self.choice < 0) | by_trigger
 
     def arbiter(self, s: np.ndarray, obs: Mapping[str, np.ndarray]) -> np.ndarray:
@@ -303,16 +316,17 @@ class Mind:
         goes straight) so the lamp ends up behind, where the robot eats; avoid other near
         obstacles; otherwise follow walls to find the next lamp.
         """
+        xp = self.xp
         near = self.behaviours.obstacle_seen(obs["ir"])
         hungry = (s[:, HUNGER] > self.arbiter_hunger) & self.behaviours.light_seen(obs["light"])
-        close = NUMPY.max(obs["ir"], axis=-1) / self.behaviours.ir_max > self.arbiter_near
-        released = np.where(near, AVOID, WALL)
-        searching = np.where(hungry, SEEK, np.where(close, AVOID, WALL))
-        return np.where(s[:, SMELL] > 0.0, released, searching)
+        close = xp.max(obs["ir"], axis=-1) / self.behaviours.ir_max > self.arbiter_near
+        released = xp.where(near, AVOID, WALL)
+        searching = xp.where(hungry, SEEK, xp.where(close, AVOID, WALL))
+        return xp.where(s[:, SMELL] > 0.0, released, searching)
 
     def feel(self, obs: Mapping[str, np.ndarray]) -> Felt:
         """One control step of every robot's feelings: sensations, emotions, the reward."""
-        xp = NUMPY
+        xp = self.xp
         sensations = self.sensations.update(obs)
         state = self.emotions.step(sensations)
         reward = state.reward
@@ -328,7 +342,7 @@ class Mind:
     def begin(self, decision: np.ndarray, choice: np.ndarray, felt: Felt) -> None:
         """The robots that decided start their choice now (its start state and fresh sums);
         then every robot counts this step and its reward toward the choice in force."""
-        xp = NUMPY
+        xp = self.xp
         if decision.any():
             self.sensations.reset_restlessness(decision & (choice != self.choice))
             self.choice = choice
@@ -345,48 +359,48 @@ class Mind:
     def command(self, choice: np.ndarray, obs: Mapping[str, np.ndarray]) -> np.ndarray:
         """(B, 2) wheel commands of each robot's choice: its behaviour, or its primitive
         action at the action level."""
-        xp = NUMPY
+        xp = self.xp
         behaviour = choice
         if self.action_level.any():
             behaviour = xp.where(self.action_level, -1, choice)
         command = self.behaviours.act(behaviour, obs)
         if self.action_level.any():
-            chosen = np.take_along_axis(self.actions, np.maximum(choice, 0)[:, None, None], 1)
+            chosen = xp.take_along_axis(self.actions, xp.maximum(choice, 0)[:, None, None], axis=1)
             command = xp.where(self.action_level[:, None], chosen[:, 0], command)
         return command
 
     def act(self, obs: Mapping[str, np.ndarray]) -> tuple[np.ndarray, MindStep]:
         """One control step of every robot: feel, maybe decide (and learn), then act."""
-        xp = NUMPY
+        xp = self.xp
         felt = self.feel(obs)
         sensations, state, perceived = felt.sensations, felt.state, felt.perceived
         dominant, intensity = state.dominant, state.dominant_intensity
 
         selection = self.selection
         decide = self.triggered(dominant, intensity) & (selection != ARBITER)
-        choice = self.choice.copy()
-        td_error = xp.full(self.n, np.nan)
+        choice = xp.asarray(self.choice, copy=True)
+        td_error = xp.full(self.n, math.nan, dtype=xp.float64, device=self.device)
 
         fixed = decide & (selection == FIXED)
         choice[fixed] = self.fixed[fixed]
-        learners = np.flatnonzero(decide & (selection == LEARNED))
-        if learners.size:
+        learners = xp.nonzero(decide & (selection == LEARNED))[0]
+        if learners.shape[0]:
             experienced = learners[self.choice[learners] >= 0]
-            if experienced.size:  # learn from the behaviour that just ended
-                steps = np.maximum(self.steps_in_choice[experienced], 1)
+            if experienced.shape[0]:  # learn from the behaviour that just ended
+                steps = xp.maximum(self.steps_in_choice[experienced], 1)
                 td_error[experienced] = self.learner.learn(
                     experienced,
                     self.start_state[experienced],
                     self.choice[experienced],
                     self.reward_sum[experienced] / steps,
                     perceived[experienced],
-                    self.steps_in_choice[experienced] * self.dt,
+                    xp.astype(self.steps_in_choice[experienced], xp.float64) * self.dt,
                 )
             self.q[learners] = self.learner.values(learners, perceived[learners])
             u = self.random.uniform(1, learners)[:, 0]
             choice[learners] = self.learner.select(learners, self.q[learners], u)
-        randoms = np.flatnonzero(decide & (selection == RANDOM))
-        if randoms.size:
+        randoms = xp.nonzero(decide & (selection == RANDOM))[0]
+        if randoms.shape[0]:
             choice[randoms] = self.random.integers(self.n_choices, 1, randoms)[:, 0]
         decision = decide
         arbiters = selection == ARBITER
@@ -405,7 +419,7 @@ class Mind:
             reward=felt.reward,
             choice=choice,
             decision=decision,
-            q=self.q.copy(),
+            q=xp.asarray(self.q, copy=True),
             td_error=td_error,
         )
         return command, step

@@ -28,7 +28,7 @@ from typing import Any
 
 import numpy as np
 
-from emorl.arrays import namespace, per_robot
+from emorl.arrays import NUMPY, move, namespace, per_robot
 from emorl.mind.sensations import SENSATIONS
 
 EMOTIONS: tuple[str, ...] = ("happiness", "sadness", "fear", "anger")
@@ -275,10 +275,17 @@ class EmotionModel:
         self.sign = np.where(POSITIVE, 1.0, -1.0)
         self.hormones = np.zeros((len(configs), len(SENSATIONS)))
         """(B, 8) the hormones left by the last step."""
+        self.xp, self.device = NUMPY, None
+
+    def to(self, xp: Any, device: Any = None) -> EmotionModel:
+        """Run on another array namespace's device (torch): the state moves there."""
+        move(self, xp, device)
+        self.xp, self.device = xp, device
+        return self
 
     def reset(self) -> None:
         """Clear all hormones: the next feelings equal the sensations."""
-        self.hormones = np.zeros_like(self.hormones)
+        self.hormones = self.xp.zeros_like(self.hormones)
 
     def step(self, sensations: Any) -> EmotionState:
         """Feel, evaluate and release hormones for one control step: sensations (B, 8)."""

@@ -34,7 +34,16 @@ from typing import Any
 
 import numpy as np
 
-from emorl.arrays import NUMPY, Random, per_robot, seed_streams, shared
+from emorl.arrays import (
+    NUMPY,
+    Random,
+    move,
+    namespace,
+    per_robot,
+    seed_streams,
+    shared,
+    to_numpy,
+)
 
 PARAM_NAMES = ("w1", "b1", "w2", "b2")
 """Names of the stacked parameter arrays, in the order used by state_dict()."""
@@ -179,10 +188,15 @@ def _check_positive(name: str, value: float) -> None:
 def boltzmann_probabilities(q: np.ndarray, temperature) -> np.ndarray:
     """Boltzmann-Gibbs probabilities exp(q / T) / sum exp(q / T) over the last axis, shifted by
     max(q) so that large values or small temperatures cannot overflow."""
-    q = np.asarray(q, dtype=np.float64)
-    z = (q - np.max(q, axis=-1, keepdims=True)) / np.asarray(temperature)[..., None]
-    p = np.exp(z)
-    return p / np.sum(p, axis=-1, keepdims=True)
+    xp = namespace(q) if hasattr(q, "shape") else NUMPY
+    if xp is NUMPY:
+        q = np.asarray(q, dtype=np.float64)
+        z = (q - np.max(q, axis=-1, keepdims=True)) / np.asarray(temperature)[..., None]
+        p = np.exp(z)
+        return p / np.sum(p, axis=-1, keepdims=True)
+    z = (q - xp.max(q, axis=-1, keepdims=True)) / temperature[..., None]
+    p = xp.exp(z)
+    return p / xp.sum(p, axis=-1, keepdims=True)
 
 
 def forward(xp: Any, w1: Any, b1: Any, w2: Any, b2: Any, x: Any) -> tuple[Any, Any]:
@@ -202,7 +216,8 @@ class QLearner:
     Robot b learns with `configs[b]`; the fields that set array shapes (hidden units, replay
     size, updates per decision) are shared by the batch. Random numbers come from `random`,
     the robots' learner streams: the initial weights, then the replay draws. `xp` is the
-    array namespace the weights live in (numpy's, or torch's through array-api-compat).
+    array namespace the learner runs on (numpy's, or torch's through array-api-compat, which
+    `to` also gives); its arguments and results are arrays of that namespace.
     """
 
     def __init__(
@@ -216,7 +231,9 @@ class QLearner:
         _check_int("n_inputs", n_inputs, minimum=1)
         _check_int("n_actions", n_actions, minimum=1)
         n = len(configs)
-        self.n_inputs, self.n_actions, self.random, self.xp = n_inputs, n_actions, random, xp
+        self.n_inputs, self.n_actions, self.random = n_inputs, n_actions, random
+        self.xp: Any = NUMPY
+        self.device: Any = None
         hidden = shared(configs, "hidden_units")
         self.replay_size = shared(configs, "replay_size")
         self.updates_per_decision = shared(configs, "updates_per_decision")
@@ -247,7 +264,7 @@ class QLearner:
             value = (2.0 * u.reshape(n, *shape) - 1.0) * bound
             if name == "b2":
                 value = value + per_robot(configs, "initial_value")[:, None]
-            setattr(self, name, xp.asarray(np.ascontiguousarray(value)))
+            setattr(self, name, np.ascontiguousarray(value))
 
         # The replay buffers: per robot, a ring of its most recent experiences.
         size = max(self.replay_size, 1)
@@ -258,29 +275,37 @@ class QLearner:
         self._replay_s = np.zeros((n, size))
         self._replay_n = np.zeros(n, dtype=np.int64)
         self._replay_due = np.zeros(n)
+        self.to(xp)
+
+    def to(self, xp: Any, device: Any = None) -> QLearner:
+        """Run on another array namespace's device (torch): the networks, the replay memory
+        and the streams move there."""
+        move(self, xp, device)
+        self.random.to(xp, device)
+        self.xp, self.device = xp, device
+        return self
 
     def __len__(self) -> int:
         return len(self.learning_rate)
 
     def _params(self, robots: np.ndarray, action: np.ndarray | None = None) -> list[Any]:
         """The networks of `robots`: every behaviour's, or the one `action` each."""
-        index = self.xp.asarray(robots) if action is None else (
-            self.xp.asarray(robots), self.xp.asarray(action)
-        )  # fmt: skip
+        index = robots if action is None else (robots, action)
         return [getattr(self, name)[index] for name in PARAM_NAMES]
 
     def values(self, robots: np.ndarray, x: np.ndarray) -> np.ndarray:
         """(k, A) Q value of every behaviour of each robot in `robots` (k,) at its state x."""
-        x = self.xp.asarray(self._as_input(x, len(robots)))
+        x = self._as_input(x, robots.shape[0])
         q, _ = forward(self.xp, *self._params(robots), x)
-        return np.asarray(q)
+        return q
 
     def select(self, robots: np.ndarray, q: np.ndarray, u: np.ndarray) -> np.ndarray:
         """(k,) a behaviour for each robot, drawn from the Boltzmann-Gibbs distribution over
         its q (k, A) with one uniform number u (k,) from the robot's own stream."""
-        cdf = np.cumsum(boltzmann_probabilities(q, self.temperature[robots]), axis=-1)
-        index = np.sum(cdf <= (u * cdf[:, -1])[:, None], axis=-1)
-        return np.minimum(index, self.n_actions - 1)
+        xp = self.xp
+        cdf = xp.cumulative_sum(boltzmann_probabilities(q, self.temperature[robots]), axis=-1)
+        index = xp.sum(cdf <= (u * cdf[:, -1])[:, None], axis=-1)
+        return xp.minimum(index, self.n_actions - 1)
 
     def learn(
         self,
@@ -297,7 +322,8 @@ class QLearner:
         Replays accrue at `replay_rate` per simulated second. A robot's replays run in order,
         each on the weights the last one left; the k-th replays of all robots run together.
         """
-        robots = np.asarray(robots, dtype=np.int64)
+        xp = self.xp
+        robots = xp.asarray(robots, dtype=xp.int64, device=self.device)
         td_error = self.update(robots, x, action, reward, y, seconds)
         if self.replay_size == 0:
             return td_error
@@ -306,15 +332,15 @@ class QLearner:
         self._replay_a[robots, slot], self._replay_r[robots, slot] = action, reward
         self._replay_s[robots, slot] = seconds
         self._replay_n[robots] += 1
-        stored = np.minimum(self._replay_n[robots], self.replay_size)
+        stored = xp.minimum(self._replay_n[robots], self.replay_size)
         self._replay_due[robots] += self.replay_rate[robots] * seconds
-        count = np.floor(self._replay_due[robots]).astype(np.int64)
+        count = xp.astype(xp.floor(self._replay_due[robots]), xp.int64)
         self._replay_due[robots] -= count
         # Each robot's replays: `count` uniform draws from its own stream, one per replay.
         u = self.random.uniform_each(count, robots)
-        picks = np.minimum(np.floor(u * stored[:, None]), stored[:, None] - 1).astype(np.int64)
-        for k in range(int(count.max(initial=0))):
-            now = np.flatnonzero(count > k)
+        picks = xp.astype(xp.minimum(xp.floor(u * stored[:, None]), stored[:, None] - 1), xp.int64)
+        for k in range(int(xp.max(count)) if count.shape[0] else 0):
+            now = xp.nonzero(count > k)[0]
             who = robots[now]
             i = picks[now, k]
             self._step(
@@ -327,9 +353,9 @@ class QLearner:
         """The targets util(x, a): R + gamma * eval(y) per decision, or the semi-Markov form
         where `discount_seconds` is set (see LearnerConfig)."""
         xp = self.xp
-        gamma = xp.asarray(self.discount[robots])
-        tau = xp.asarray(self.discount_seconds[robots])
-        reward, seconds = xp.asarray(reward), xp.asarray(seconds)
+        gamma, tau = self.discount[robots], self.discount_seconds[robots]
+        reward = xp.asarray(reward, dtype=xp.float64, device=self.device)
+        seconds = xp.asarray(seconds, dtype=xp.float64, device=self.device)
         g = gamma ** (seconds / xp.where(tau > 0.0, tau, 1.0))
         timed = reward * (1.0 - g) / (1.0 - gamma) + g * next_value
         return xp.where(tau > 0.0, timed, reward + gamma * next_value)
@@ -349,16 +375,19 @@ class QLearner:
         The targets (`backup`) are fixed before learning; then each robot's network `action`
         alone takes `updates_per_decision` SGD steps on 0.5 * (Q_a(x) - target)^2.
         """
-        robots = np.asarray(robots, dtype=np.int64)
-        k = len(robots)
-        action, reward = np.asarray(action, dtype=np.int64), np.asarray(reward, dtype=np.float64)
-        seconds = np.broadcast_to(np.asarray(seconds, dtype=np.float64), (k,)).copy()
-        if np.any((action < 0) | (action >= self.n_actions)):
+        xp, device = self.xp, self.device
+        robots = xp.asarray(robots, dtype=xp.int64, device=device)
+        k = robots.shape[0]
+        action = xp.asarray(action, dtype=xp.int64, device=device)
+        reward = xp.asarray(reward, dtype=xp.float64, device=device)
+        seconds = xp.asarray(seconds, dtype=xp.float64, device=device)
+        seconds = xp.asarray(xp.broadcast_to(seconds, (k,)), copy=True)
+        if xp.any((action < 0) | (action >= self.n_actions)):
             raise ValueError(f"action must be in [0, {self.n_actions}), got {action!r}")
-        if not np.all(np.isfinite(reward)):
+        if not xp.all(xp.isfinite(reward)):
             raise ValueError(f"reward must be finite, got {reward!r}")
         timed = self.discount_seconds[robots] > 0.0
-        if np.any(timed & ~(np.isfinite(seconds) & (seconds > 0.0))):
+        if xp.any(timed & ~(xp.isfinite(seconds) & (seconds > 0.0))):
             raise ValueError(
                 f"seconds = {seconds!r}: with discount_seconds set, pass the experience's "
                 f"duration (finite, > 0)"
@@ -369,11 +398,11 @@ class QLearner:
     def _step(self, robots, x, action, reward, y, seconds) -> np.ndarray:
         """`update` on experiences already checked (new ones, or replayed ones)."""
         xp = self.xp
-        x, y = xp.asarray(x), xp.asarray(y)
+        x, y = self._as_input(x, robots.shape[0]), self._as_input(y, robots.shape[0])
         q_next, _ = forward(xp, *self._params(robots), y)
         target = self.backup(robots, reward, xp.max(q_next, axis=-1), seconds)
         w1, b1, w2, b2 = self._params(robots, action)
-        rate = xp.asarray(self.learning_rate[robots])
+        rate = self.learning_rate[robots]
         td_error = None
         for _ in range(self.updates_per_decision):
             q, hidden = forward(xp, w1, b1, w2, b2, x)
@@ -387,21 +416,21 @@ class QLearner:
             b1 = b1 - grad_hidden
             w2 = w2 - step[:, None] * hidden
             b2 = b2 - step
-        index = (xp.asarray(robots), xp.asarray(action))
         for name, value in zip(PARAM_NAMES, (w1, b1, w2, b2), strict=True):
-            getattr(self, name)[index] = value
-        return np.asarray(td_error)
+            getattr(self, name)[robots, action] = value
+        return td_error
 
     def _as_input(self, x: np.ndarray, k: int) -> np.ndarray:
         """k state vectors, refusing the wrong shape."""
-        x = np.asarray(x, dtype=np.float64)
-        if x.shape != (k, self.n_inputs):
-            raise ValueError(f"states must have shape ({k}, {self.n_inputs}), got {x.shape}")
+        x = self.xp.asarray(x, dtype=self.xp.float64, device=self.device)
+        if tuple(x.shape) != (k, self.n_inputs):
+            shape = tuple(x.shape)
+            raise ValueError(f"states must have shape ({k}, {self.n_inputs}), got {shape}")
         return x
 
     def state_dict(self) -> dict[str, np.ndarray]:
         """Copies of the stacked parameters (B, ...), for saving a learner."""
-        return {name: np.array(getattr(self, name)) for name in PARAM_NAMES}
+        return {name: to_numpy(getattr(self, name)) for name in PARAM_NAMES}
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
         """Restore parameters saved by state_dict(); shapes must match this learner."""
@@ -414,7 +443,7 @@ class QLearner:
                 raise ValueError(
                     f"state_dict {name!r} has shape {value.shape}, expected {tuple(current.shape)}"
                 )
-            setattr(self, name, self.xp.asarray(value.copy()))
+            setattr(self, name, self.xp.asarray(value.copy(), device=self.device))
 
 
 def learner_random(seeds: Sequence[int]) -> Random:

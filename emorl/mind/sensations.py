@@ -20,10 +20,11 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, fields
+from typing import Any
 
 import numpy as np
 
-from emorl.arrays import namespace, per_robot, shared
+from emorl.arrays import NUMPY, move, namespace, per_robot, shared
 from emorl.world.sensing import light_level
 
 SENSATIONS: tuple[str, ...] = (
@@ -170,17 +171,25 @@ class Sensations:
         self.history_x = np.zeros((len(configs), window))
         self.history_y = np.zeros((len(configs), window))
         """(B, W) the odometry positions over the stillness window, newest included."""
+        self.xp, self.device = NUMPY, None
         self.reset()
+
+    def to(self, xp: Any, device: Any = None) -> Sensations:
+        """Run on another array namespace's device (torch): the state moves there."""
+        move(self, xp, device)
+        self.xp, self.device = xp, device
+        return self
 
     def reset(self) -> None:
         """Forget all memory: no pain, no restlessness, cold motors, no position history."""
-        n = len(self.history_x)
-        self.pain, self.restlessness, self.temperature = np.zeros(n), np.zeros(n), np.zeros(n)
+        n, xp = self.history_x.shape[0], self.xp
+        zeros = lambda: xp.zeros(n, dtype=xp.float64, device=self.device)  # noqa: E731
+        self.pain, self.restlessness, self.temperature = zeros(), zeros(), zeros()
         self.head, self.filled = 0, 0
 
     def reset_restlessness(self, robots) -> None:
         """The paper resets restlessness when the selected behaviour changes: (B,) mask."""
-        self.restlessness = np.where(robots, 0.0, self.restlessness)
+        self.restlessness = self.xp.where(robots, 0.0, self.restlessness)
 
     def is_still(self, x, y) -> np.ndarray:
         """(B,) whether every position over the last window lies within the stillness radius
@@ -191,7 +200,7 @@ class Sensations:
         self.head = (self.head + 1) % window
         self.filled = min(self.filled + 1, window)
         if self.filled < window:
-            return xp.zeros(x.shape[0], dtype=xp.bool)
+            return xp.zeros(x.shape[0], dtype=xp.bool, device=self.device)
         dx, dy = self.history_x - x[:, None], self.history_y - y[:, None]
         farthest = xp.max(dx * dx + dy * dy, axis=1)  # squared distances: no square roots
         return farthest < self.stillness_distance * self.stillness_distance
