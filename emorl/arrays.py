@@ -286,12 +286,13 @@ def interp(x: Any, xs: np.ndarray, ys: np.ndarray) -> Any:
     xp = namespace(x)
     if xp is NUMPY:
         return np.interp(x, xs, ys)
+    shape, x = x.shape, xp.reshape(x, (-1,))  # the standard's `take` wants 1-D indices
     xs_, ys_ = xp.asarray(xs, dtype=x.dtype), xp.asarray(ys, dtype=x.dtype)
     j = xp.clip(xp.searchsorted(xs_, x, side="right") - 1, 0, xs_.shape[0] - 2)
     x0, x1 = xp.take(xs_, j), xp.take(xs_, j + 1)
     t = xp.clip((x - x0) / (x1 - x0), 0.0, 1.0)
     y0, y1 = xp.take(ys_, j), xp.take(ys_, j + 1)
-    return y0 + t * (y1 - y0)
+    return xp.reshape(y0 + t * (y1 - y0), shape)
 
 
 def bilinear(grid: Any, origin: tuple[float, float], spacing: float, x: Any, y: Any) -> Any:

@@ -61,6 +61,8 @@ def test_tables_and_grids_agree_on_torch():
     xs, ys = np.array([0.0, 1.0, 3.0]), np.array([1.0, 0.5, -1.0])
     x = np.array([-1.0, 0.0, 0.25, 1.0, 2.0, 5.0])
     np.testing.assert_allclose(interp(torch.as_tensor(x), xs, ys).numpy(), interp(x, xs, ys))
+    grid = x.reshape(2, 3)  # any shape, as numpy's
+    np.testing.assert_allclose(interp(torch.as_tensor(grid), xs, ys).numpy(), interp(grid, xs, ys))
     grid = np.random.RandomState(0).uniform(size=(2, 5, 4))
     px, py = np.array([[0.01, 0.33], [0.5, 2.0]]), np.array([[-1.0, 0.2], [0.31, 0.05]])
     expected = bilinear(grid, (0.0, 0.0), 0.1, px, py)

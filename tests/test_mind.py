@@ -1,5 +1,5 @@
-"""The mind on torch tensors (the GPU backend's path): fed the observations of a real batch,
-it feels, decides, learns and drives as on numpy, to rounding."""
+"""The rules and the mind on torch tensors (the GPU backend's path): beside the same physics
+they sense, feel, decide, learn and drive as on numpy, to rounding."""
 
 from __future__ import annotations
 
@@ -27,40 +27,45 @@ CONDITIONS = (
 """One robot of each kind of mind, in one batch."""
 
 
-def _on_torch(value):
-    return torch.as_tensor(np.ascontiguousarray(value)) if isinstance(value, np.ndarray) else value
-
-
-def test_the_mind_on_torch_feels_decides_learns_and_drives_as_on_numpy():
+def test_the_rules_and_the_mind_on_torch_give_what_they_give_on_numpy():
+    """The task's rules and the minds on torch tensors (`assemble(xp=...)`), beside the C
+    physics: stepped with the numpy batch's commands, every step's observations and every
+    mind's feelings, decisions, learning and commands are the numpy batch's, to rounding."""
     import array_api_compat.torch as xp
 
     configs = [replace(RunConfig(), {"duration": 60.0, **c}) for c in CONDITIONS]
     arena = load_arena()
     substeps = configs[0].task.substeps(arena.model.opt.timestep)
     robots, rules, obs, mind = assemble(arena, configs, substeps)
-    trace = []  # the batch's observations and what the numpy mind did with them
-    for _ in range(STEPS):
-        command, step = mind.act(obs)
-        trace.append(({k: np.array(v) for k, v in obs.items()}, command, step))
-        robots.step(rules.clip(command))
-        obs = rules.after_step(robots)
-
-    on_torch = assemble(arena, configs, substeps)[3].to(xp, "cpu")
-    assert isinstance(on_torch.learner.w1, torch.Tensor)
+    world, device_rules, device_obs, device_mind = assemble(
+        arena, configs, substeps, xp=xp, device="cpu"
+    )
+    assert isinstance(device_mind.learner.w1, torch.Tensor)
+    assert isinstance(device_rules.food.energy, torch.Tensor)
     decisions = 0
-    for k, (seen, command, step) in enumerate(trace):
-        got_command, got = on_torch.act({key: _on_torch(v) for key, v in seen.items()})
-        assert isinstance(got_command, torch.Tensor)
+    for k in range(STEPS):
+        for key, value in obs.items():
+            got = device_obs[key]
+            assert isinstance(got, torch.Tensor), key
+            np.testing.assert_allclose(got.numpy(), value, atol=1e-9, err_msg=f"{key}, step {k}")
+        command, step = mind.act(obs)
+        device_command, got = device_mind.act(device_obs)
         for name in ("choice", "decision", "dominant"):
             expected, actual = getattr(step, name), getattr(got, name).numpy()
             np.testing.assert_array_equal(actual, expected, err_msg=f"{name} at step {k}")
         for name in ("sensations", "feelings", "hormones", "reward", "q", "td_error"):
             expected, actual = getattr(step, name), getattr(got, name).numpy()
             np.testing.assert_allclose(actual, expected, atol=1e-9, err_msg=f"{name}, step {k}")
-        np.testing.assert_allclose(got_command.numpy(), command, rtol=0.0, atol=1e-9)
+        np.testing.assert_allclose(device_command.numpy(), command, atol=1e-9)
         decisions += int(step.decision.sum())
-    assert decisions > 5 * len(CONDITIONS)  # the trace made the minds decide and learn
-    learned = np.isfinite(np.array([s.td_error for _, _, s in trace])).sum(axis=0)
-    assert learned[[0, 2, 4, 5, 6]].min() > 0  # every learner learned on it
-    for name, value in on_torch.learner.state_dict().items():
+        clipped = rules.clip(command)
+        robots.step(clipped)
+        world.step(device_rules.clip(torch.as_tensor(clipped)))  # the same physics
+        obs, device_obs = rules.after_step(robots), device_rules.after_step(world)
+    assert decisions > 5 * len(CONDITIONS)  # the minds decided and learned
+    for name in ("collisions", "bumps", "eaten"):
+        total = getattr(rules.counters, name)
+        assert total.sum() > 0, name  # the rules' rarer branches ran: bumps, a meal
+        np.testing.assert_allclose(getattr(device_rules.counters, name).numpy(), total)
+    for name, value in device_mind.learner.state_dict().items():
         np.testing.assert_allclose(value, mind.learner.state_dict()[name], rtol=0, atol=1e-9)

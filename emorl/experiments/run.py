@@ -27,6 +27,7 @@ import numpy as np
 from tqdm import tqdm
 
 import emorl
+from emorl.arrays import NUMPY
 from emorl.experiments import folders, kernels, records
 from emorl.experiments.config import RunConfig, to_dict
 from emorl.experiments.summary import Tally, summarize
@@ -35,7 +36,7 @@ from emorl.mind.controller import LEARNED, Mind, MindStep, choice_names
 from emorl.mind.emotions import EMOTIONS, MOODS
 from emorl.mind.sensations import SENSATIONS, BodyRanges
 from emorl.world.khepera import Arena, load_arena
-from emorl.world.robots import Robots, make_robots
+from emorl.world.robots import OnDevice, Robots, make_robots
 from emorl.world.task import Foraging, world_random
 from emorl.world.variation import draw_body
 
@@ -133,18 +134,27 @@ def body_ranges(rules: Foraging) -> list[BodyRanges]:
 
 
 def assemble(
-    arena: Arena, configs: Sequence[RunConfig], substeps: int, threads: int = 1
+    arena: Arena,
+    configs: Sequence[RunConfig],
+    substeps: int,
+    threads: int = 1,
+    xp: Any = NUMPY,
+    device: Any = None,
 ) -> tuple[Robots, Foraging, dict[str, Any], Mind]:
     """The world, the rules (reset: the first observations) and the minds of B trials,
-    each from its own seed's streams, as every run builds them."""
+    each from its own seed's streams, as every run builds them; with `xp` (torch) the
+    rules and the minds run on that namespace's `device`, the C physics' rows copied there
+    each step (`OnDevice`)."""
     seeds = [c.seed for c in configs]
     bodies = [draw_body(c.task.randomise, c.seed) for c in configs]
     physics = configs[0].physics  # a shared field
     robots = make_robots(physics, arena, len(configs), substeps, threads, bodies)
+    if xp is not NUMPY:
+        robots = OnDevice(robots, xp, device)
     rules = Foraging(arena, [c.task for c in configs], world_random(seeds), bodies=bodies)
-    obs = rules.reset(robots)
+    obs = rules.to(xp, device).reset(robots)
     mind = Mind([c.mind for c in configs], body_ranges(rules), rules.sensor_angles, rules.dt, seeds)
-    return robots, rules, obs, mind
+    return robots, rules, obs, mind.to(xp, device)
 
 
 def rollout_row(

@@ -22,11 +22,12 @@ import logging
 import os
 from collections.abc import Sequence
 from concurrent.futures import ThreadPoolExecutor
-from typing import Literal
+from typing import Any, Literal
 
 import mujoco as mj
 import numpy as np
 
+from emorl.arrays import to_numpy
 from emorl.world.khepera import (
     BAD_STATE,
     Arena,
@@ -177,6 +178,39 @@ class Robots:
                     f" {likely_cause(self.models[b])}",
                 )
             self.rows[b] = self._sensordata[b]
+
+
+class OnDevice:
+    """A host `World` (`Robots`) whose readings the rules read as arrays of another
+    namespace on a device: the rules and the mind in torch beside the C physics, which is
+    how their device path is checked on a CPU. Every step copies the rows there and the
+    commands back; a GPU physics gives its rows on the device itself."""
+
+    def __init__(self, world: Robots, xp: Any, device: Any = None):
+        self.world, self.xp, self.device = world, xp, device
+        self.rows = self._there(world.rows)
+        self.lit = self._there(world.lit)
+
+    def _there(self, value: np.ndarray) -> Any:
+        return self.xp.asarray(np.array(value), device=self.device)
+
+    def __len__(self) -> int:
+        return len(self.world)
+
+    def __getattr__(self, name: str) -> Any:  # failed, alive, stop, close, sense, models ...
+        return getattr(self.world, name)
+
+    def place(self, robot: int, x: float, y: float, heading: float) -> None:
+        self.world.place(robot, x, y, heading)
+        self.rows[robot] = self._there(self.world.rows[robot])
+
+    def set_lamps(self, lit: Any) -> None:
+        self.world.set_lamps(to_numpy(lit))
+        self.lit = self._there(self.world.lit)
+
+    def step(self, commands: Any) -> None:
+        self.world.step(to_numpy(commands))
+        self.rows = self._there(self.world.rows)
 
 
 def make_robots(

@@ -27,7 +27,7 @@ import numpy as np
 from dm_control.rl import control
 from dm_env import specs
 
-from emorl.arrays import NUMPY, Random, per_robot, seed_streams, shared
+from emorl.arrays import NUMPY, Random, move, per_robot, seed_streams, shared, to_numpy
 from emorl.world.khepera import N_IR, Arena, KheperaPhysics, lamps_active, load_arena
 from emorl.world.sensing import LIGHT_MODELS, InfraRed, Light, LightModelName
 from emorl.world.variation import Body, Randomisation, apply_body, draw_body
@@ -144,9 +144,9 @@ class Counters:
     eaten: np.ndarray
 
     @classmethod
-    def zeros(cls, n: int) -> Counters:
-        z = np.zeros(n, dtype=np.int64)
-        return cls(z.copy(), z.copy(), z.copy(), np.zeros(n))
+    def zeros(cls, n: int, xp: Any = NUMPY, device: Any = None) -> Counters:
+        count = lambda: xp.zeros(n, dtype=xp.int64, device=device)  # noqa: E731
+        return cls(count(), count(), count(), xp.zeros(n, dtype=xp.float64, device=device))
 
     def copy(self) -> Counters:
         return Counters(*(getattr(self, f.name).copy() for f in dataclasses.fields(self)))
@@ -163,7 +163,9 @@ class Foraging:
         xp: Any = NUMPY,
         bodies: Sequence[Body] | None = None,
     ):
-        self.arena, self.configs, self.random, self.xp = arena, list(configs), random, xp
+        self.arena, self.configs, self.random = arena, list(configs), random
+        self.xp: Any = NUMPY
+        self.device: Any = None
         self.n = len(configs)
         bodies = list(bodies) if bodies is not None else [Body()] * self.n
         self.sensor_gains = None
@@ -171,8 +173,8 @@ class Foraging:
         drops; None when every body is exact (nothing is multiplied)."""
         if not all(body.exact for body in bodies):
             self.sensor_gains = (
-                xp.asarray(np.array([body.ir_gain for body in bodies])),
-                xp.asarray(np.array([body.light_gain for body in bodies]))[:, None, :],
+                np.array([body.ir_gain for body in bodies]),
+                np.array([body.light_gain for body in bodies])[:, None, :],
             )
         self.dt = float(shared(configs, "control_timestep"))
         self.ir = InfraRed(arena)
@@ -196,31 +198,66 @@ class Foraging:
         """(8,) heading of each sensor's axis in the robot frame (rad, 0 = forward)."""
         self.rear = np.flatnonzero(local[:, 0] < -np.abs(local[:, 1]))
         """The sensors that face more backwards than sideways: they eat."""
+        self.to(xp)
+
+    ON_HOST = ("spawn_clearance", "sensor_angles", "_spawn_directions")
+    """Arrays that stay numpy on any namespace: a spawn casts MuJoCo's rays on the host, and
+    the mind is built from the sensors' headings."""
+
+    def to(self, xp: Any, device: Any = None) -> Foraging:
+        """Run the rules on another array namespace's device (torch, beside a GPU physics
+        whose `World` gives its rows there): the per-robot numbers, the body's layout and
+        the sensors' tables and shadows move there, and the rules take and give arrays of
+        `xp`. Before `reset`."""
+        if xp is NUMPY:
+            return self
+        host = {name: getattr(self, name) for name in self.ON_HOST}
+        move(self, xp, device)
+        vars(self).update(host)
+        on = lambda a: xp.asarray(np.ascontiguousarray(a), device=device)  # noqa: E731
+        if self.sensor_gains is not None:
+            self.sensor_gains = tuple(on(g) for g in self.sensor_gains)
+        arrays = lambda obj: {  # noqa: E731
+            f.name: on(getattr(obj, f.name))
+            for f in dataclasses.fields(obj)
+            if isinstance(getattr(obj, f.name), np.ndarray)
+        }
+        self.layout = dataclasses.replace(self.layout, **arrays(self.layout))
+        move(self.ir, xp, device)
+        move(self.light, xp, device)
+        self.random.to(xp, device)
+        self.light.shadows = dataclasses.replace(self.light.shadows, **arrays(self.light.shadows))
+        self.xp, self.device = xp, device
+        return self
 
     # ---- state -----------------------------------------------------------------------
+
+    def _zeros(self, shape: Any, dtype: Any = None) -> Any:
+        xp = self.xp
+        return xp.zeros(shape, dtype=dtype or xp.float64, device=self.device)
 
     def reset(self, world: World) -> dict[str, Any]:
         """Full lamps, lit as the MJCF's lights say, full energy, counters at zero, every
         robot at a random pose."""
         xp, n, lamps = self.xp, self.n, self.arena.n_lamps
-        world.set_lamps(np.broadcast_to(lamps_active(self.arena.model, self.layout), (n, lamps)))
+        lit = np.broadcast_to(lamps_active(self.arena.model, self.arena.layout), (n, lamps))
+        world.set_lamps(xp.asarray(np.ascontiguousarray(lit), device=self.device))
         self.food = Food(
-            energy=xp.zeros((n, lamps)) + xp.asarray(self.lamp_capacity)[:, None],
-            window=xp.zeros((n, lamps), dtype=xp.int64),
-            refill=xp.zeros((n, lamps), dtype=xp.int64),
+            energy=self._zeros((n, lamps)) + self.lamp_capacity[:, None],
+            window=self._zeros((n, lamps), xp.int64),
+            refill=self._zeros((n, lamps), xp.int64),
         )
-        self.counters = Counters.zeros(n)
-        self.energy = xp.ones(n)
-        self.odometry = xp.zeros((n, 3))
+        self.counters = Counters.zeros(n, xp, self.device)
+        self.energy = xp.ones(n, dtype=xp.float64, device=self.device)
+        self.odometry = self._zeros((n, 3))
         """Dead reckoning from the wheel encoders, as the robot itself could do: x, y, yaw."""
-        self.command = xp.zeros((n, 2))
+        self.command = self._zeros((n, 2))
         for robot in range(n):
             self.spawn(world, robot)
         self._touching = self.layout.touching(world.rows)
         contributions = self._contributions(world)
-        self.observation = self._sense(
-            world, contributions, xp.zeros(n, bool), xp.zeros(n), xp.zeros(n, bool)
-        )
+        no = self._zeros(n, xp.bool)
+        self.observation = self._sense(world, contributions, no, self._zeros(n), no)
         """(B, ...) what each robot perceives now (the latest step's observations)."""
         return self.observation
 
@@ -228,13 +265,13 @@ class Foraging:
         """Put a robot at rest at a random pose clear of walls and lamps (on the host: the
         ray casts are MuJoCo's)."""
         arena, half = self.arena, self.arena.floor_half_size
-        rows = np.array([robot])
+        rows = self.xp.asarray([robot], device=self.device)
         for _ in range(SPAWN_ATTEMPTS):
-            x, y = -half + 2.0 * half * self.random.uniform(2, rows)[0]
+            x, y = -half + 2.0 * half * to_numpy(self.random.uniform(2, rows)[0])
             clearance = arena.clearance(np.array([x, y, arena.rest_height]), self._spawn_directions)
             # Inside the arena every direction meets a wall; outside, some see nothing.
             if np.all(clearance > self.spawn_clearance[robot]):
-                heading = np.pi * (2.0 * self.random.uniform(1, rows)[0, 0] - 1.0)
+                heading = np.pi * (2.0 * float(self.random.uniform(1, rows)[0, 0]) - 1.0)
                 world.place(robot, float(x), float(y), float(heading))
                 return
         raise ValueError(
@@ -270,7 +307,7 @@ class Foraging:
         if xp.any(dead):  # rare: a death refills the robot at a random pose
             self.counters.deaths += xp.astype(dead, xp.int64)
             self.energy = xp.where(dead, 1.0, self.energy)
-            for robot in np.flatnonzero(np.asarray(dead)):
+            for robot in np.flatnonzero(to_numpy(dead)):
                 self.spawn(world, int(robot))
             self._touching = xp.where(dead[:, None], self.layout.touching(rows), self._touching)
             changed = True
@@ -306,7 +343,7 @@ class Foraging:
         xp, food = self.xp, self.food
         releasing = food.window > 0
         if not xp.any(releasing):  # the common case; what follows would give exact zeros
-            return xp.zeros(self.n)
+            return self._zeros(self.n)
         rear = self.light.level(self.light.counts(xp.take(contributions, self.rear, axis=2)))
         rear_level = xp.max(rear, axis=2)  # (B, L): how brightly each lamp lights the rear
         bright = releasing & (rear_level > self.eating_threshold[:, None])
@@ -381,7 +418,7 @@ class Foraging:
         """Everything each robot can perceive after a step: (B, ...) arrays."""
         xp, food, layout, rows = self.xp, self.food, self.layout, world.rows
         signal = xp.sum(contributions, axis=1)
-        odour = xp.zeros(self.n)
+        odour = self._zeros(self.n)
         if xp.any(food.window > 0):  # only a releasing lamp smells
             offset = layout.position(rows)[:, None, :2] - xp.asarray(self.light.lamps)[None, :, :2]
             distance = xp.sqrt(xp.sum(offset * offset, axis=-1))  # (B, L) on the floor
