@@ -132,12 +132,14 @@ def namespace(x: Any) -> Any:
 def move(obj: Any, xp: Any, device: Any = None) -> None:
     """Every numpy array among `obj`'s attributes, as an array of namespace `xp` on `device`
     (the same values and dtypes): the rules and the mind build their state from configs in
-    numpy, then `to(xp, device)` moves it where the batch runs."""
-    if xp is NUMPY:
-        return
+    numpy, then `to(xp, device)` moves it where the batch runs. To `NUMPY`: every array of
+    another namespace comes back to the host."""
     for name, value in list(vars(obj).items()):
-        if isinstance(value, np.ndarray):
-            setattr(obj, name, xp.asarray(np.ascontiguousarray(value), device=device))
+        if xp is NUMPY:
+            if hasattr(value, "__dlpack__") and not isinstance(value, np.ndarray):
+                setattr(obj, name, to_numpy(value))
+        elif isinstance(value, np.ndarray):
+            setattr(obj, name, xp.asarray(np.array(value), device=device))
 
 
 def to_numpy(x: Any) -> np.ndarray:

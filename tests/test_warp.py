@@ -15,6 +15,7 @@ pytest.importorskip(
     "mujoco_warp", reason='the warp backend is an extra: pip install -e ".[gpu]" (CI has it)'
 )
 
+from emorl.arrays import to_numpy  # noqa: E402
 from emorl.cli import main  # noqa: E402
 from emorl.experiments import records  # noqa: E402
 from emorl.experiments.sweep import SweepConfig, folder_name, sweep  # noqa: E402
@@ -33,8 +34,9 @@ def arena():
     return load_arena()
 
 
-def placed(arena, physics):
-    """Three robots at the task's own random free poses, the same on either backend."""
+def placed(arena, physics, **where):
+    """Three robots at the task's own random free poses, the same on either backend (rows
+    where `where` says: xp, device)."""
     n = len(COMMANDS)
     reference = Robots(arena, n, substeps=10)
     Foraging(arena, [TaskConfig()] * n, world_random(list(range(n)))).reset(reference)
@@ -42,7 +44,7 @@ def placed(arena, physics):
     poses = np.column_stack(
         [layout.position(reference.rows)[:, :2], layout.heading(reference.rows)]
     )
-    robots = make_robots(physics, arena, n, substeps=10)
+    robots = make_robots(physics, arena, n, substeps=10, **where)
     for b, (x, y, heading) in enumerate(poses):
         robots.place(b, float(x), float(y), float(heading))
     return robots
@@ -52,8 +54,29 @@ def drive(robots, steps):
     rows = []
     for _ in range(steps):
         robots.step(COMMANDS)
-        rows.append(robots.rows.copy())
+        rows.append(to_numpy(robots.rows))
     return np.array(rows)
+
+
+def on_device():
+    """Where warp's rows live for the rules and the mind in torch: warp's own device."""
+    import array_api_compat.torch as xp
+
+    return {"xp": xp, "device": "cpu"}
+
+
+def test_warp_rows_on_the_device_are_the_rows_it_copies_out(arena):
+    """With the rules and the mind in torch the rows stay on warp's device as torch
+    tensors: the same numbers as the rows copied to the host, placements included."""
+    import torch
+
+    host, device = placed(arena, "warp"), placed(arena, "warp", **on_device())
+    assert isinstance(device.rows, torch.Tensor) and isinstance(device.lit, torch.Tensor)
+    np.testing.assert_array_equal(device.rows.numpy(), host.rows)
+    np.testing.assert_array_equal(drive(device, 10), drive(host, 10))
+    device.step(torch.as_tensor(COMMANDS))  # commands from torch, as the mind gives them
+    host.step(COMMANDS)
+    np.testing.assert_array_equal(device.rows.numpy(), host.rows)
 
 
 def test_warp_robots_drive_like_the_c_backend(arena):
@@ -91,16 +114,18 @@ def test_warp_runs_repeat_bit_for_bit_and_a_respawn_lands(arena):
     assert abs(heading - 1.0) < 0.05 and np.abs(after[-1, 0] - a[-1, 0]).max() > 0
 
 
-def test_a_blown_up_world_stops_alone(arena):
-    robots = placed(arena, "warp")
+@pytest.mark.parametrize("rows", ["host", "device"])
+def test_a_blown_up_world_stops_alone(arena, rows):
+    robots = placed(arena, "warp", **(on_device() if rows == "device" else {}))
     robots.step(COMMANDS)  # the placements reach the warp data
     robots.data.qvel.assign(np.where(np.arange(3)[:, None] == 1, np.nan, robots.data.qvel.numpy()))
     robots.step(COMMANDS)
     assert list(robots.alive) == [True, False, True]
     assert "the physics blew up" in robots.failed[1] and "MuJoCo Warp" in robots.failed[1]
-    frozen = robots.rows[1].copy()
+    frozen = to_numpy(robots.rows[1])
     robots.step(COMMANDS)
-    assert np.array_equal(robots.rows[1], frozen) and np.all(np.isfinite(robots.rows[[0, 2]]))
+    after = to_numpy(robots.rows)
+    assert np.array_equal(after[1], frozen) and np.all(np.isfinite(after[[0, 2]]))
 
 
 def test_emorl_run_with_physics_warp_writes_a_finished_run(tmp_path):
@@ -112,6 +137,25 @@ def test_emorl_run_with_physics_warp_writes_a_finished_run(tmp_path):
     assert metadata["physics"].startswith("mujoco-warp ")
     assert records.read_json(out / "config.json")["physics"] == "warp"
     assert records.read_json(out / "summary.json")["steps"] == 50
+
+
+def test_emorl_run_with_the_rules_and_the_mind_in_torch_beside_warp(tmp_path):
+    """`--arrays torch` (auto's choice beside warp on a GPU) runs the whole loop in torch
+    on warp's device; over two seconds it does what the numpy rules and mind do, to
+    rounding."""
+    runs = {}
+    for arrays in ("numpy", "torch"):
+        out = tmp_path / arrays
+        main(["run", "--physics", "warp", "--arrays", arrays, "--quick", "--quick-duration",
+              "2", "--no-figures", "--no-progress", "--out", str(out)])  # fmt: skip
+        assert records.run_is_finished(out)
+        runs[arrays] = records.load_rollout(out).to_pydict()
+    numpy_run, torch_run = runs["numpy"], runs["torch"]
+    assert len(torch_run["step"]) == len(numpy_run["step"]) == 100
+    for column in ("behaviour", "dominant", "decision"):
+        assert torch_run[column] == numpy_run[column], column
+    for column in ("x", "y", "energy", "reward"):
+        np.testing.assert_allclose(torch_run[column], numpy_run[column], atol=1e-9)
 
 
 def test_a_warp_sweep_runs_a_conditions_seeds_as_one_batch(tmp_path):

@@ -32,10 +32,11 @@ hour of wall time (run it on the code before a change with --paper-code to compa
 
 With --physics warp: the MuJoCo Warp backend instead, at --worlds robots in one warp data
 (default 1k, 4k, 16k and 64k): robot control-steps and physics steps per second of its
-physics alone, with MuJoCo Warp's deterministic mode on and off, and of the full loop; the
-device's memory and this process's peak. Times are wall-clock here (the device does the work;
-every step ends with the readings copied to the host, so a step is finished when it
-returns), steady state as above.
+physics alone (its rows left on the device), with MuJoCo Warp's deterministic mode on and
+off, and of the full loop with the rules and the mind in torch on warp's device and in numpy
+on the host (the rows copied there every step); the device's memory and this process's
+peak. Times are wall-clock here (the device does the work; each timed run ends by waiting
+for the device), steady state as above.
 
 docs/performance.md explains the method and records the figures.
 """
@@ -231,31 +232,53 @@ def warp_steps(n: int, steps: int, deterministic: bool, device: str) -> float:
 
     arena = load_arena()
     substeps = RunConfig().task.substeps(arena.model.opt.timestep)
-    robots = WarpRobots(arena, n, substeps, device=device, deterministic=deterministic)
-    Foraging(arena, [RunConfig().task] * n, world_random(range(n))).reset(robots)
+    import torch
+
+    robots = WarpRobots(arena, n, substeps, device=device, deterministic=deterministic,
+                        on_device=True)  # fmt: skip
+    import array_api_compat.torch as xp
+
+    rules = Foraging(arena, [RunConfig().task] * n, world_random(range(n)))
+    rules.to(xp, robots.torch_device).reset(robots)  # the start poses
     low, high = arena.control_range
-    commands = np.random.default_rng(0).uniform(low, high, (steps, n, 2))
+    rng = np.random.default_rng(0)
+    commands = torch.as_tensor(rng.uniform(low, high, (steps, n, 2)), device=robots.torch_device)
     robots.step(commands[0])  # the placements reach the device
+    _finish(robots.torch_device)
     started = time.perf_counter()
     for command in commands:
         robots.step(command)
+    _finish(robots.torch_device)
     return time.perf_counter() - started
 
 
-def warp_loop(n: int, seconds: float) -> float:
-    """Wall seconds of the full loop of `emorl run` over n warp robots for `seconds`."""
+def _finish(device) -> None:
+    """Wait until the device has done what it was given."""
+    import torch
+
+    if torch.device(device).type == "cuda":
+        torch.cuda.synchronize(device)
+
+
+def warp_loop(n: int, seconds: float, arrays: str) -> float:
+    """Wall seconds of the full loop of `emorl run` over n warp robots for `seconds`, the
+    rules and the mind on `arrays` (torch on warp's device, or numpy on the host)."""
     arena = load_arena()
     with tempfile.TemporaryDirectory() as tmp:
         folders = [Path(tmp) / str(b) for b in range(n)]
         for folder in folders:
             records.create_run_folder(folder)
-        runs = [dataclasses.replace(c, physics="warp") for c in configs(n, seconds, False)]
+        runs = [
+            dataclasses.replace(c, physics="warp", arrays=arrays)
+            for c in configs(n, seconds, False)
+        ]
         substeps = runs[0].task.substeps(arena.model.opt.timestep)
         batch = Batch(arena, runs, folders, substeps, 1)
         started = time.perf_counter()
         with np.errstate(all="ignore"):
             for step in range(batch.steps):
                 batch.step(step)
+        _finish(getattr(batch.robots, "torch_device", "cpu"))
         return time.perf_counter() - started
 
 
@@ -273,7 +296,8 @@ def warp_main(args: argparse.Namespace) -> None:
           f" ({wp.get_device(device).name}); wall-clock, steady state ({args.long:g} s -"
           f" {args.short:g} s runs), best of {args.repeats}")  # fmt: skip
     print(f"{'worlds':>7} | {'robot control-steps/s':>21} | {'physics steps/s':>15} |"
-          f" {'non-deterministic':>17} | {'full loop':>11} | {'memory MB':>9}")  # fmt: skip
+          f" {'non-deterministic':>17} | {'loop, torch':>11} | {'loop, numpy':>11} |"
+          f" {'memory MB':>9}")  # fmt: skip
     warp_steps(min(args.worlds), 2, True, device)  # kernels compiled or loaded once
     for n in args.worlds:
         per_second = {}
@@ -284,13 +308,19 @@ def warp_main(args: argparse.Namespace) -> None:
                 for _ in range(args.repeats)
             )
             per_second[deterministic] = n * (long - short) / best
-        loop = min(warp_loop(n, args.long) - warp_loop(n, args.short) for _ in range(args.repeats))
-        loop_rate = n * (long - short) / loop
+        loop_rate = {}
+        for arrays in ("torch", "numpy"):
+            loop = min(
+                warp_loop(n, args.long, arrays) - warp_loop(n, args.short, arrays)
+                for _ in range(args.repeats)
+            )
+            loop_rate[arrays] = n * (long - short) / loop
         memory = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
         if wp.get_device(device).is_cuda:
             memory = wp.get_mempool_used_mem_high(device) / 2**20
         print(f"{n:>7} | {per_second[True]:>21,.0f} | {per_second[True] * substeps:>15,.0f} |"
-              f" {per_second[False]:>17,.0f} | {loop_rate:>11,.0f} | {memory:>9,.0f}")  # fmt: skip
+              f" {per_second[False]:>17,.0f} | {loop_rate['torch']:>11,.0f} |"
+              f" {loop_rate['numpy']:>11,.0f} | {memory:>9,.0f}")  # fmt: skip
     print(f"target: more robot control-steps/s of the full loop than Kheperax's {KHEPERAX:,.0f}"
           " on one H100-class GPU")  # fmt: skip
 

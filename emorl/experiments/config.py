@@ -16,7 +16,7 @@ from typing import Any
 
 from emorl.mind.controller import MindConfig
 from emorl.options import field_paths
-from emorl.world.robots import PHYSICS, PhysicsName
+from emorl.world.robots import ARRAYS, PHYSICS, ArraysName, PhysicsName
 from emorl.world.task import TaskConfig
 
 MAX_STEPS = 2**53
@@ -56,6 +56,11 @@ class RunConfig:
     """'mujoco' (MuJoCo in C on the CPU) or 'warp' (MuJoCo Warp, on a GPU if there is one:
     `pip install -e ".[gpu]"`). Trajectories agree within the fidelity tolerances, not bit
     for bit (float32, another collision pipeline): docs/engine.md."""
+    arrays: ArraysName = "auto"
+    """Where the task's rules and the minds run: 'numpy' on the host, or 'torch' on the
+    physics' device (beside warp on a GPU its rows never leave it); 'auto': torch beside warp
+    on a GPU, numpy otherwise. On torch the numbers agree with numpy's to rounding, not bit
+    for bit (docs/engine.md)."""
     task: TaskConfig = TaskConfig()
     mind: MindConfig = MindConfig()
 
@@ -81,6 +86,8 @@ class RunConfig:
             raise ValueError(f"chunk_rows = {self.chunk_rows!r}: must be >= 1")
         if self.physics not in PHYSICS:
             raise ValueError(f"physics = {self.physics!r}: use one of {', '.join(PHYSICS)}")
+        if self.arrays not in ARRAYS:
+            raise ValueError(f"arrays = {self.arrays!r}: use one of {', '.join(ARRAYS)}")
 
     @property
     def length(self) -> float:

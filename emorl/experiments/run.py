@@ -27,7 +27,7 @@ import numpy as np
 from tqdm import tqdm
 
 import emorl
-from emorl.arrays import NUMPY
+from emorl.arrays import NUMPY, move, to_numpy
 from emorl.experiments import folders, kernels, records
 from emorl.experiments.config import RunConfig, to_dict
 from emorl.experiments.summary import Tally, summarize
@@ -36,7 +36,7 @@ from emorl.mind.controller import LEARNED, Mind, MindStep, choice_names
 from emorl.mind.emotions import EMOTIONS, MOODS
 from emorl.mind.sensations import SENSATIONS, BodyRanges
 from emorl.world.khepera import Arena, load_arena
-from emorl.world.robots import OnDevice, Robots, make_robots
+from emorl.world.robots import Robots, arrays_for, make_robots
 from emorl.world.task import Foraging, world_random
 from emorl.world.variation import draw_body
 
@@ -45,6 +45,7 @@ PROGRESS_EVERY = 250
 
 SHARED_FIELDS = (
     "physics",
+    "arrays",
     "duration",
     "quick",
     "quick_duration",
@@ -143,14 +144,12 @@ def assemble(
 ) -> tuple[Robots, Foraging, dict[str, Any], Mind]:
     """The world, the rules (reset: the first observations) and the minds of B trials,
     each from its own seed's streams, as every run builds them; with `xp` (torch) the
-    rules and the minds run on that namespace's `device`, the C physics' rows copied there
-    each step (`OnDevice`)."""
+    rules and the minds run on that namespace's `device`, where warp keeps its rows (the C
+    physics' are copied there each step: `OnDevice`)."""
     seeds = [c.seed for c in configs]
     bodies = [draw_body(c.task.randomise, c.seed) for c in configs]
     physics = configs[0].physics  # a shared field
-    robots = make_robots(physics, arena, len(configs), substeps, threads, bodies)
-    if xp is not NUMPY:
-        robots = OnDevice(robots, xp, device)
+    robots = make_robots(physics, arena, len(configs), substeps, threads, bodies, xp, device)
     rules = Foraging(arena, [c.task for c in configs], world_random(seeds), bodies=bodies)
     obs = rules.to(xp, device).reset(robots)
     mind = Mind([c.mind for c in configs], body_ranges(rules), rules.sensor_angles, rules.dt, seeds)
@@ -271,6 +270,10 @@ def run_batch(
     return errors
 
 
+def _on_host(value: Any) -> Any:
+    return to_numpy(value) if hasattr(value, "__dlpack__") else value
+
+
 def _rows_of(value: Any, trials: list[int]) -> Any:
     """The recorded trials' part of one rollout value: (B, ...) arrays, or one for all."""
     return value[trials] if isinstance(value, np.ndarray) and value.ndim else value
@@ -289,9 +292,12 @@ class Batch:
     ):
         self.configs, self.folders = configs, trial_folders
         first = configs[0]
-        self.robots, self.rules, self.obs, self.mind = assemble(arena, configs, substeps, threads)
-        self.learned = self.mind.selection == LEARNED
-        self.tally = Tally(self.mind.choices, self.rules.dt, first.curve_window)
+        self.xp, device = arrays_for(first.physics, first.arrays)
+        self.robots, self.rules, self.obs, self.mind = assemble(
+            arena, configs, substeps, threads, self.xp, device
+        )
+        self.learned = to_numpy(self.mind.selection) == LEARNED
+        self.tally = Tally(self.mind.choices, self.rules.dt, first.curve_window, self.xp, device)
         self.writer = None
         self.recorded = [b for b, c in enumerate(configs) if c.record]
         """The trials that keep a rollout (the writer's runs, in this order)."""
@@ -306,6 +312,8 @@ class Batch:
         self.errors: list[str | None] = [None] * len(configs)
         """Why each trial stopped early (None while it runs)."""
         self.running = np.ones(len(configs), dtype=bool)
+        self._running = self.xp.ones(len(configs), dtype=self.xp.bool, device=device)
+        """`running` where the commands are."""
         self.interrupted: float | None = None
         """Simulated seconds at which the user stopped the batch (Ctrl-C), if they did."""
 
@@ -343,10 +351,12 @@ class Batch:
             row = rollout_row(step, rules, robots.rows, obs, command, m)
             if len(self.recorded) < len(self.configs):
                 row = {key: _rows_of(value, self.recorded) for key, value in row.items()}
+            if self.xp is not NUMPY:  # the recorded trials' rows only come to the host
+                row = {key: _on_host(value) for key, value in row.items()}
             self.writer.append(row)
         self.tally.add(obs, m, rules.counters)
         if not self.running.all():  # a failed trial's robot stands still
-            command = np.where(self.running[:, None], command, 0.0)
+            command = self.xp.where(self._running[:, None], command, 0.0)
         self.command = rules.clip(command)
         robots.step(self.command)
         self.obs = rules.after_step(robots)
@@ -375,9 +385,11 @@ class Batch:
 
     def _check(self, m: MindStep) -> None:
         """Close the trials that failed this step: physics blown up, learner values not finite."""
+        xp = self.xp
         failing = self.running & ~self.robots.alive
         if m.decision.any():  # Q values change only when a learner decides
-            failing |= self.running & self.learned & ~np.all(np.isfinite(m.q), axis=1)
+            finite = to_numpy(xp.all(xp.isfinite(m.q), axis=1))
+            failing |= self.running & self.learned & ~finite
         for b in np.flatnonzero(failing):  # rare: most steps nothing fails
             error = self.robots.failed[b]
             if error is None:  # the learner's values
@@ -388,6 +400,7 @@ class Batch:
                 )
                 self.robots.stop(b, error)  # its physics stops too
             self.errors[b], self.running[b] = error, False
+            self._running[int(b)] = False
             if b in self._slot:
                 self.writer.close(self._slot[b], finished=False, error=error)
             else:
@@ -397,6 +410,9 @@ class Batch:
         """Close the finished trials: merged rollout, summary, timing, figures, and only
         then the mark "finished" (a trial killed before it is rerun by a resume)."""
         n = len(self.configs)
+        if self.xp is not NUMPY:  # the sums come to the host once, for the summaries
+            self.tally.to_host()
+            move(self.rules.counters, NUMPY)
         for b in np.flatnonzero(self.running):
             folder, config = self.folders[b], self.configs[b]
             rows = 0

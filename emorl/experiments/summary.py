@@ -13,6 +13,7 @@ from typing import Any
 
 import numpy as np
 
+from emorl.arrays import NUMPY, move, to_numpy
 from emorl.mind.controller import MindStep
 from emorl.mind.emotions import MOODS, POSITIVE
 from emorl.world.task import Counters
@@ -27,40 +28,60 @@ HUNGRY_ENERGY = 0.2
 unlike mean energy, a death's refill does not flatter."""
 
 
-def mood_sign(dominant: np.ndarray) -> np.ndarray:
+def mood_sign(dominant: Any, negative: Any = NEGATIVE, xp: Any = NUMPY) -> Any:
     """+1 for a positive dominant emotion, -1 for a negative one, 0 for neutral: a direct
-    switch is a step where the sign flips between +1 and -1."""
-    sign = np.where(NEGATIVE[np.maximum(dominant, 0)], -1, 1)
-    return np.where(dominant >= 0, sign, 0)
+    switch is a step where the sign flips between +1 and -1 (`negative`: NEGATIVE in the
+    namespace `xp` of `dominant`)."""
+    sign = xp.where(negative[xp.maximum(dominant, 0)], -1, 1)
+    return xp.where(dominant >= 0, sign, 0)
 
 
 class Tally:
-    """Running sums over B runs (one row each), and each run's learning curve."""
+    """Running sums over B runs (one row each), and each run's learning curve; on the
+    namespace `xp` and `device` of the batch's observations (`to`: back to the host)."""
 
-    def __init__(self, choices: Sequence[tuple[str, ...]], dt: float, window: float):
+    def __init__(
+        self,
+        choices: Sequence[tuple[str, ...]],
+        dt: float,
+        window: float,
+        xp: Any = NUMPY,
+        device: Any = None,
+    ):
         n = len(choices)
-        self.choices, self.dt = list(choices), dt
+        self.choices, self.dt, self.xp = list(choices), dt, xp
         self.window_steps = max(1, round(window / dt))
         self.steps = 0
-        self.energy_sum, self.reward_sum = np.zeros(n), np.zeros(n)
-        self.mood_steps = np.zeros((n, len(MOODS)), dtype=np.int64)
-        self.choice_steps = np.zeros((n, len(choices[0])), dtype=np.int64)
-        self.switches = np.zeros(n, dtype=np.int64)
-        self.decisions = np.zeros(n, dtype=np.int64)
-        self.mood_changes = np.zeros(n, dtype=np.int64)
-        self.direct_switches = np.zeros(n, dtype=np.int64)
+        zeros = lambda *shape, dtype=xp.float64: xp.zeros(shape, dtype=dtype, device=device)  # noqa: E731
+        self.energy_sum, self.reward_sum = zeros(n), zeros(n)
+        self.mood_steps = zeros(n, len(MOODS), dtype=xp.int64)
+        self.choice_steps = zeros(n, len(choices[0]), dtype=xp.int64)
+        self.switches = zeros(n, dtype=xp.int64)
+        self.decisions = zeros(n, dtype=xp.int64)
+        self.mood_changes = zeros(n, dtype=xp.int64)
+        self.direct_switches = zeros(n, dtype=xp.int64)
         """Dominant-emotion changes straight from happiness to a negative emotion or back,
         with no neutral between: the jumps the paper says hormones prevent."""
-        self._last_choice = np.full(n, -1)
-        self._last_mood = np.full(n, -1)
-        self._last_sign = mood_sign(self._last_mood)
-        self.hungry_steps = np.zeros(n, dtype=np.int64)
-        self._window_hungry = np.zeros(n, dtype=np.int64)
-        self._window_energy, self._window_reward = np.zeros(n), np.zeros(n)
+        self._negative = xp.asarray(NEGATIVE, device=device)
+        self._last_choice = zeros(n, dtype=xp.int64) - 1
+        self._last_mood = zeros(n, dtype=xp.int64) - 1
+        self._last_sign = mood_sign(self._last_mood, self._negative, xp)
+        self.hungry_steps = zeros(n, dtype=xp.int64)
+        self._window_hungry = zeros(n, dtype=xp.int64)
+        self._window_energy, self._window_reward = zeros(n), zeros(n)
         self._window_start: Counters | None = None
         self._window_counts = self._counts()
         self.curves: list[list[dict[str, float]]] = [[] for _ in range(n)]
-        self._robots = np.arange(n)
+        self._robots = xp.arange(n, device=device)
+
+    def to_host(self) -> Tally:
+        """Bring the sums back to numpy, for `summarize`."""
+        move(self, NUMPY)
+        self.xp = NUMPY
+        return self
+
+    def _copy(self, x: Any) -> Any:
+        return self.xp.asarray(x, copy=True)
 
     def add(self, obs: Mapping[str, np.ndarray], m: MindStep, counters: Counters) -> None:
         if self._window_start is None:
@@ -73,12 +94,12 @@ class Tally:
         self.choice_steps[self._robots, m.choice] += 1
         self.decisions += m.decision
         self.switches += (m.choice != self._last_choice) & (self._last_choice >= 0)
-        self._last_choice = m.choice.copy()
-        sign = mood_sign(m.dominant)  # +1 positive, -1 negative, 0 neutral
+        self._last_choice = self._copy(m.choice)
+        sign = mood_sign(m.dominant, self._negative, self.xp)  # +1 positive, -1 negative, 0
         if self.steps:
             self.mood_changes += m.dominant != self._last_mood
             self.direct_switches += self._last_sign * sign < 0
-        self._last_mood, self._last_sign = m.dominant.copy(), sign
+        self._last_mood, self._last_sign = self._copy(m.dominant), sign
         self._window_energy += energy
         self._window_reward += m.reward
         self.steps += 1
@@ -88,10 +109,10 @@ class Tally:
     def _counts(self) -> dict[str, np.ndarray]:
         """The running counts a window reports as rates, as they stand now."""
         return {
-            "decisions_per_hour": self.decisions.copy(),
-            "emotion_changes_per_hour": self.mood_changes.copy(),
-            "switches_per_hour": self.switches.copy(),
-            "direct_switches_per_hour": self.direct_switches.copy(),
+            "decisions_per_hour": self._copy(self.decisions),
+            "emotion_changes_per_hour": self._copy(self.mood_changes),
+            "switches_per_hour": self._copy(self.switches),
+            "direct_switches_per_hour": self._copy(self.direct_switches),
         }
 
     def _close_window(self, counters: Counters) -> None:
@@ -105,17 +126,19 @@ class Tally:
         now = self._counts()
         rates.update({k: (now[k] - self._window_counts[k]) / hours for k in now})
         rates["hungry_fraction"] = (self.hungry_steps - self._window_hungry) / n
-        self._window_counts, self._window_hungry = now, self.hungry_steps.copy()
+        self._window_counts, self._window_hungry = now, self._copy(self.hungry_steps)
+        rates = {name: to_numpy(value) for name, value in rates.items()}  # once a window
+        energy, reward = to_numpy(self._window_energy), to_numpy(self._window_reward)
         for run, curve in enumerate(self.curves):
             point = {
                 "time": self.steps * self.dt,
-                "mean_energy": float(self._window_energy[run] / n),
-                "mean_reward": float(self._window_reward[run] / n),
+                "mean_energy": float(energy[run] / n),
+                "mean_reward": float(reward[run] / n),
             }
             point.update({name: float(value[run]) for name, value in rates.items()})
             curve.append(point)
-        self._window_energy = np.zeros(len(self.curves))
-        self._window_reward = np.zeros(len(self.curves))
+        self._window_energy = self.xp.zeros_like(self._window_energy)
+        self._window_reward = self.xp.zeros_like(self._window_reward)
         self._window_start = counters.copy()
 
 

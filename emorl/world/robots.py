@@ -44,6 +44,11 @@ PHYSICS: tuple[str, ...] = PhysicsName.__args__
 """The physics backends: MuJoCo in C on the CPU (`Robots`), or MuJoCo Warp, every robot in
 one warp data on a GPU or warp's CPU device (`emorl.world.warp_robots.WarpRobots`)."""
 
+ArraysName = Literal["auto", "numpy", "torch"]
+ARRAYS: tuple[str, ...] = ArraysName.__args__
+"""Where the task's rules and the minds run: numpy on the host, or torch on the physics'
+device; auto picks torch beside warp on a GPU and numpy otherwise (`arrays_for`)."""
+
 _SENSOR_STAGE = int(mj.mjtDisableBit.mjDSBL_SENSOR)
 _RK4 = int(mj.mjtIntegrator.mjINT_RK4)
 
@@ -213,6 +218,30 @@ class OnDevice:
         self.rows = self._there(self.world.rows)
 
 
+def arrays_for(physics: PhysicsName, arrays: ArraysName = "auto") -> tuple[Any, Any]:
+    """The array namespace and device the rules and the minds run on beside `physics`.
+
+    auto: torch on the GPU beside warp there (the rows never leave it); numpy on a CPU,
+    where it costs less per operation than torch and rounds every robot the same wherever
+    it sits in the batch (torch's vectorised CPU loops need not).
+    """
+    if arrays not in ARRAYS:
+        raise ValueError(f"arrays = {arrays!r}: use one of {', '.join(ARRAYS)}")
+    device = "cpu"
+    if physics == "warp" and arrays != "numpy":
+        from emorl.world.warp_robots import import_warp, warp_device
+
+        wp, _ = import_warp()
+        device = str(wp.device_to_torch(warp_device()))
+    if arrays == "numpy" or (arrays == "auto" and device == "cpu"):
+        from emorl.arrays import NUMPY
+
+        return NUMPY, None
+    import array_api_compat.torch as xp
+
+    return xp, device
+
+
 def make_robots(
     physics: PhysicsName,
     arena: Arena,
@@ -220,12 +249,20 @@ def make_robots(
     substeps: int,
     threads: int = 1,
     bodies: Sequence[Body] | None = None,
+    xp: Any = None,
+    device: Any = None,
 ):
-    """B robots on the named physics backend (the warp one imported only when asked for)."""
+    """B robots on the named physics backend (the warp one imported only when asked for),
+    giving their rows as numpy arrays, or as arrays of `xp` on `device` (warp's own, or the C
+    backend's rows copied there: `OnDevice`)."""
+    from emorl.arrays import NUMPY
+
+    on_device = xp is not None and xp is not NUMPY
     if physics == "mujoco":
-        return Robots(arena, n, substeps, threads, bodies)
+        robots = Robots(arena, n, substeps, threads, bodies)
+        return OnDevice(robots, xp, device) if on_device else robots
     if physics == "warp":
         from emorl.world.warp_robots import WarpRobots
 
-        return WarpRobots(arena, n, substeps, threads, bodies)
+        return WarpRobots(arena, n, substeps, threads, bodies, on_device=on_device)
     raise ValueError(f"physics = {physics!r}: use one of {', '.join(PHYSICS)}")

@@ -27,7 +27,16 @@ import numpy as np
 from dm_control.rl import control
 from dm_env import specs
 
-from emorl.arrays import NUMPY, Random, move, per_robot, seed_streams, shared, to_numpy
+from emorl.arrays import (
+    NUMPY,
+    Random,
+    move,
+    namespace,
+    per_robot,
+    seed_streams,
+    shared,
+    to_numpy,
+)
 from emorl.world.khepera import N_IR, Arena, KheperaPhysics, lamps_active, load_arena
 from emorl.world.sensing import LIGHT_MODELS, InfraRed, Light, LightModelName
 from emorl.world.variation import Body, Randomisation, apply_body, draw_body
@@ -149,7 +158,8 @@ class Counters:
         return cls(count(), count(), count(), xp.zeros(n, dtype=xp.float64, device=device))
 
     def copy(self) -> Counters:
-        return Counters(*(getattr(self, f.name).copy() for f in dataclasses.fields(self)))
+        values = (getattr(self, f.name) for f in dataclasses.fields(self))
+        return Counters(*(namespace(v).asarray(v, copy=True) for v in values))
 
 
 class Foraging:
@@ -214,7 +224,7 @@ class Foraging:
         host = {name: getattr(self, name) for name in self.ON_HOST}
         move(self, xp, device)
         vars(self).update(host)
-        on = lambda a: xp.asarray(np.ascontiguousarray(a), device=device)  # noqa: E731
+        on = lambda a: xp.asarray(np.array(a), device=device)  # noqa: E731
         if self.sensor_gains is not None:
             self.sensor_gains = tuple(on(g) for g in self.sensor_gains)
         arrays = lambda obj: {  # noqa: E731
@@ -241,7 +251,7 @@ class Foraging:
         robot at a random pose."""
         xp, n, lamps = self.xp, self.n, self.arena.n_lamps
         lit = np.broadcast_to(lamps_active(self.arena.model, self.arena.layout), (n, lamps))
-        world.set_lamps(xp.asarray(np.ascontiguousarray(lit), device=self.device))
+        world.set_lamps(xp.asarray(np.array(lit), device=self.device))
         self.food = Food(
             energy=self._zeros((n, lamps)) + self.lamp_capacity[:, None],
             window=self._zeros((n, lamps), xp.int64),

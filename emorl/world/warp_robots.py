@@ -19,10 +19,11 @@ which gives its rows at once; the pose reaches the warp data before the next ste
 placement of a step in one transfer.
 
 The commands go in and the states are checked for blow-ups through torch views of warp's
-arrays (`wp.to_torch`, no copies of the arrays). The rules and the mind still run on the
-host's numpy arrays, so each control step copies the (B, nsensordata) readings off the
-device: correct on any device, not yet the GPU's speed (the next step, in docs/engine.md:
-the rules and the mind in torch on the device).
+arrays (`wp.to_torch`, no copies of the arrays). With `on_device` the readings stay there
+too: `rows`, `lit` and the commands are torch tensors on warp's device, which the rules and
+the mind read and write in torch (`Foraging.to`, `Mind.to`), and a control step copies
+nothing off the device. Without it (numpy rules and mind on the host, the default on warp's
+CPU device) each step copies the (B, nsensordata) readings to the host.
 """
 
 from __future__ import annotations
@@ -98,6 +99,7 @@ class WarpRobots:
         bodies: Sequence[Body] | None = None,
         device: str = "",
         deterministic: bool = True,
+        on_device: bool = False,
     ):
         if n < 1:
             raise ValueError(f"a batch needs at least one robot, got {n}")
@@ -135,11 +137,17 @@ class WarpRobots:
         self._ctrl, self._qpos, self._qvel = (
             wp.to_torch(a) for a in (self.data.ctrl, self.data.qpos, self.data.qvel)
         )
-        self.rows = np.repeat(self._scratch.sensordata[None], n, axis=0)
+        self.on_device = on_device
+        self.torch_device = self._qpos.device
+        """Where the rows, the lamps and the commands live with `on_device`."""
+        self._sensordata = wp.to_torch(self.data.sensordata)
+        self.rows = self._here(np.repeat(self._scratch.sensordata[None], n, axis=0))
         """(B, nsensordata) each robot's readings after the last step or placement."""
         self.failed: list[str | None] = [None] * n
         self.alive = np.ones(n, dtype=bool)
-        self.lit = np.repeat(lamps_active(model, layout)[None], n, axis=0)
+        self._alive = torch.ones(n, dtype=torch.bool, device=self.torch_device)
+        """`alive` on the device, for masking there."""
+        self.lit = self._here(np.repeat(lamps_active(model, layout)[None], n, axis=0))
         """(B, L) whether each robot's lamps are on (the light proxy reads it; warp draws
         no light, so nothing in the warp model changes)."""
         self._pending: dict[int, np.ndarray] = {}
@@ -147,7 +155,25 @@ class WarpRobots:
         self._key = layout.home_key
 
     def __len__(self) -> int:
-        return len(self.rows)
+        return len(self.alive)
+
+    def _here(self, value: np.ndarray):
+        """A host array where the rows live: itself, or a torch tensor on warp's device."""
+        if not self.on_device:
+            return value
+        return torch.as_tensor(np.ascontiguousarray(value), device=self.torch_device)
+
+    def _readings(self):
+        """Every world's sensordata as float64 rows where they live (one copy out, or a
+        conversion on the device)."""
+        if self.on_device:
+            return self._sensordata.to(torch.float64)
+        return self.data.sensordata.numpy().astype(np.float64)
+
+    def _where_alive(self, rows):
+        if self.on_device:
+            return torch.where(self._alive[:, None], rows, self.rows)
+        return np.where(self.alive[:, None], rows, self.rows)
 
     def _set_bodies(self, robots: list[int]) -> None:
         """Each randomised robot's rows of the batched body fields, from its body."""
@@ -165,6 +191,7 @@ class WarpRobots:
         """Stop one robot for good: its readings freeze and its wheels get no command (its
         world is still stepped with the others, apart from them)."""
         self.failed[robot], self.alive[robot] = reason, False
+        self._alive[robot] = False
 
     def close(self) -> None:
         self._pending.clear()
@@ -179,7 +206,7 @@ class WarpRobots:
             model = self._body_model
             apply_body(self.bodies[robot], model, self.arena.model, self.arena.layout)
         place(model, self.arena.layout, self._scratch, x, y, heading)
-        self.rows[robot] = self._scratch.sensordata
+        self.rows[robot] = self._here(self._scratch.sensordata)
         self._pending[robot] = self._scratch.qpos.copy()
 
     def sense(self) -> None:
@@ -188,11 +215,14 @@ class WarpRobots:
         self._apply_placements()
         with self.wp.ScopedDevice(self.device):
             self.mjw.forward(self.model, self.data)
-            rows = self.data.sensordata.numpy().astype(np.float64)
-        self.rows = np.where(self.alive[:, None], rows, self.rows)
+            rows = self._readings()
+        self.rows = self._where_alive(rows)
 
-    def set_lamps(self, lit: np.ndarray) -> None:
-        self.lit = np.asarray(lit, dtype=bool).copy()
+    def set_lamps(self, lit) -> None:
+        if self.on_device:
+            self.lit = torch.as_tensor(lit, dtype=torch.bool, device=self.torch_device).clone()
+        else:
+            self.lit = np.asarray(lit, dtype=bool).copy()
 
     def _apply_placements(self) -> None:
         """Reset the placed robots' worlds to the home keyframe at their new poses."""
@@ -218,11 +248,9 @@ class WarpRobots:
         """One control step of every robot under (B, 2) wheel commands."""
         wp, mjw, m, d = self.wp, self.mjw, self.model, self.data
         self._apply_placements()
-        commands = np.where(self.alive[:, None], commands, 0.0)
         with wp.ScopedDevice(self.device):
-            self._ctrl[:, :2] = torch.as_tensor(  # the commands: one copy in
-                commands, dtype=self._ctrl.dtype, device=self._ctrl.device
-            )
+            commands = torch.as_tensor(commands, dtype=self._ctrl.dtype, device=self.torch_device)
+            self._ctrl[:, :2] = torch.where(self._alive[:, None], commands, 0.0)
             flags = m.opt.disableflags
             m.opt.disableflags = flags | self._sensor_off
             for _ in range(self.substeps - 1):
@@ -233,19 +261,18 @@ class WarpRobots:
             mjw.sensor_pos(m, d)
             mjw.fwd_velocity(m, d)
             mjw.sensor_vel(m, d)
-            rows = d.sensordata.numpy().astype(np.float64)  # the readings: one copy out
-            bad = self.alive & ~(self._finite(self._qpos) & self._finite(self._qvel))
-        for b in np.flatnonzero(bad):
+            rows = self._readings()
+            bad = self._alive & ~(self._finite(self._qpos) & self._finite(self._qvel))
+        for b in torch.nonzero(bad).flatten().tolist() if bool(bad.any()) else ():
             seconds = float(d.time.numpy()[b])
             self.stop(
                 int(b),
                 f"the physics blew up at t = {seconds:.3f} s (a NaN or huge state in MuJoCo"
                 f" Warp): {likely_cause(self.arena.model)}",
             )
-        self.rows = np.where(self.alive[:, None], rows, self.rows)
+        self.rows = self._where_alive(rows)
 
     @staticmethod
-    def _finite(state) -> np.ndarray:
-        """(B,) whether each world's state is finite and not huge, reduced on the device."""
-        ok = torch.all(torch.isfinite(state) & (torch.abs(state) < HUGE_STATE), dim=1)
-        return ok.cpu().numpy()
+    def _finite(state):
+        """(B,) whether each world's state is finite and not huge, on the device."""
+        return torch.all(torch.isfinite(state) & (torch.abs(state) < HUGE_STATE), dim=1)
