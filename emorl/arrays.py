@@ -289,7 +289,8 @@ def interp(x: Any, xs: np.ndarray, ys: np.ndarray) -> Any:
     if xp is NUMPY:
         return np.interp(x, xs, ys)
     shape, x = x.shape, xp.reshape(x, (-1,))  # the standard's `take` wants 1-D indices
-    xs_, ys_ = xp.asarray(xs, dtype=x.dtype), xp.asarray(ys, dtype=x.dtype)
+    on = {"dtype": x.dtype, "device": x.device}
+    xs_, ys_ = xp.asarray(xs, **on), xp.asarray(ys, **on)
     j = xp.clip(xp.searchsorted(xs_, x, side="right") - 1, 0, xs_.shape[0] - 2)
     x0, x1 = xp.take(xs_, j), xp.take(xs_, j + 1)
     t = xp.clip((x - x0) / (x1 - x0), 0.0, 1.0)
@@ -311,7 +312,8 @@ def bilinear(grid: Any, origin: tuple[float, float], spacing: float, x: Any, y: 
     j = xp.clip(xp.astype(v, xp.int64), 0, ny - 2)
     tx, ty = u - xp.astype(i, u.dtype), v - xp.astype(j, v.dtype)
     # The four grid points around each point, (0, 0), (0, 1), (1, 0), (1, 1), in one gather.
-    corners = xp.reshape(i * ny + j, (1, -1)) + xp.asarray(((0,), (1,), (ny,), (ny + 1,)))
+    offsets = xp.asarray(((0,), (1,), (ny,), (ny + 1,)), device=x.device)
+    corners = xp.reshape(i * ny + j, (1, -1)) + offsets
     flat = xp.reshape(grid, (n_grids, nx * ny))
     gathered = xp.reshape(xp.take(flat, xp.reshape(corners, (-1,)), axis=1), (n_grids, 4, -1))
     v00, v01, v10, v11 = (gathered[:, k] for k in range(4))

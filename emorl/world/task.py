@@ -294,7 +294,8 @@ class Foraging:
     def clip(self, action: Any) -> Any:
         """(B, 2) wheel commands clipped to the actuators' range; refuses non-finite ones."""
         xp = self.xp
-        action = xp.reshape(xp.asarray(action, dtype=xp.float64), (self.n, -1))
+        action = xp.asarray(action, dtype=xp.float64, device=self.device)
+        action = xp.reshape(action, (self.n, -1))
         if action.shape[1] != 2 or not xp.all(xp.isfinite(action)):
             raise ValueError(f"action {action!r}: need two finite wheel commands (left, right)")
         self.command = xp.clip(action, self._low, self._high)
