@@ -208,6 +208,10 @@ class Random:
     def to(self, xp: Any, device: Any = None) -> Random:
         """Draw on another array namespace (torch), on `device`: the same numbers, the
         streams held there as int64 bit patterns."""
+        if self.xp is not NUMPY:  # back to the host first
+            self.keys = to_numpy(self.keys).view(np.uint64)
+            self.drawn = to_numpy(self.drawn).view(np.uint64)
+            self.xp, self._steps = NUMPY, {}
         if xp is NUMPY:
             return self
         self.keys = xp.asarray(self.keys.view(np.int64), device=device)

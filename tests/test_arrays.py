@@ -55,6 +55,8 @@ def test_torch_streams_draw_numpy_s_numbers_bit_for_bit():
         assert isinstance(got, torch.Tensor)
         np.testing.assert_array_equal(got.numpy(), expected)
     np.testing.assert_array_equal(device.drawn.numpy().view(np.uint64), host.drawn)
+    device.to(NUMPY)  # and back: the streams go on where they were
+    np.testing.assert_array_equal(device.uniform(2), host.uniform(2))
 
 
 def test_tables_and_grids_agree_on_torch():
