@@ -133,13 +133,14 @@ def move(obj: Any, xp: Any, device: Any = None) -> None:
     """Every numpy array among `obj`'s attributes, as an array of namespace `xp` on `device`
     (the same values and dtypes): the rules and the mind build their state from configs in
     numpy, then `to(xp, device)` moves it where the batch runs. To `NUMPY`: every array of
-    another namespace comes back to the host."""
+    another namespace comes back to the host; an array on another device goes through it."""
     for name, value in list(vars(obj).items()):
-        if xp is NUMPY:
-            if hasattr(value, "__dlpack__") and not isinstance(value, np.ndarray):
-                setattr(obj, name, to_numpy(value))
-        elif isinstance(value, np.ndarray):
-            setattr(obj, name, xp.asarray(np.array(value), device=device))
+        if isinstance(value, np.ndarray):
+            if xp is not NUMPY:
+                setattr(obj, name, xp.asarray(np.array(value), device=device))
+        elif hasattr(value, "__dlpack__"):
+            host = to_numpy(value)
+            setattr(obj, name, host if xp is NUMPY else xp.asarray(host, device=device))
 
 
 def to_numpy(x: Any) -> np.ndarray:

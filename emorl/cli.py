@@ -13,6 +13,7 @@ import dataclasses
 import signal
 import sys
 import threading
+from collections.abc import Iterator
 from pathlib import Path
 from typing import Annotated, Any, Union
 
@@ -169,10 +170,11 @@ def fidelity_command(options: Any) -> None:
 
 
 @contextlib.contextmanager
-def _kill_stops_like_ctrl_c():
-    """`kill` (SIGTERM) stops a command as Ctrl-C does: a run keeps its rows and says where
-    it stopped, instead of dying with its status left at "running"."""
-    if threading.current_thread() is not threading.main_thread():
+def _kill_stops_like_ctrl_c(wanted: bool) -> Iterator[None]:
+    """`kill` (SIGTERM) stops a run or a sweep as Ctrl-C does: a run keeps its rows and
+    says where it stopped, instead of dying with its status left at "running". Other
+    commands keep the default (they die by the signal)."""
+    if not wanted or threading.current_thread() is not threading.main_thread():
         yield  # signal handlers belong to the main thread
         return
 
@@ -184,7 +186,8 @@ def _kill_stops_like_ctrl_c():
     try:
         yield
     finally:
-        signal.signal(signal.SIGTERM, previous)
+        if previous is not None:  # None: a handler installed outside Python
+            signal.signal(signal.SIGTERM, previous)
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -196,8 +199,9 @@ def main(argv: list[str] | None = None) -> None:
     try:
         union, handlers = commands()
         options = parse(union, argv, prog=PROG, description=DESCRIPTION)
-        with _kill_stops_like_ctrl_c():
-            handlers[type(options)](options)
+        handler = handlers[type(options)]
+        with _kill_stops_like_ctrl_c(handler in (run_command, sweep_command)):
+            handler(options)
     except KeyboardInterrupt:  # Ctrl-C outside a run's loop (a run keeps its partial summary)
         sys.exit(f"{name}: interrupted; what finished is kept, and a rerun resumes")
     except BrokenPipeError:  # `emorl run --help | head`: the reader left; nothing to say

@@ -294,6 +294,19 @@ def test_ctrl_c_stops_a_run_cleanly_with_a_partial_summary(tmp_path, stop):
     assert records.load_rollout(folder).num_rows >= 100
 
 
+def test_kill_stops_only_runs_and_sweeps_as_ctrl_c_does():
+    """Other commands (view, report, figures, fidelity) keep SIGTERM's default: they die
+    by the signal, as a supervisor expects, instead of saying they were interrupted."""
+    from emorl.cli import _kill_stops_like_ctrl_c
+
+    before = signal.getsignal(signal.SIGTERM)
+    with _kill_stops_like_ctrl_c(False):
+        assert signal.getsignal(signal.SIGTERM) is before
+    with _kill_stops_like_ctrl_c(True):
+        assert signal.getsignal(signal.SIGTERM) is not before
+    assert signal.getsignal(signal.SIGTERM) is before
+
+
 def test_help_lists_tables_as_one_json_option():
     result = subprocess.run(
         [sys.executable, "-m", "emorl.cli", "run", "--help"],

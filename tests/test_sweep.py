@@ -303,6 +303,33 @@ def test_ctrl_c_stops_a_process_sweep_in_one_line_and_keeps_what_finished(tmp_pa
     assert not records.run_is_finished(queued)  # it never ran to its end
 
 
+def test_once_a_sweep_is_told_to_stop_a_second_signal_kills_it_at_once():
+    """The handlers a sweep installs over its workers are put back when it ends, but not
+    once a signal has stopped it: while its workers wind up, a second one kills."""
+    import os
+    import signal
+    import time
+    from concurrent.futures import ProcessPoolExecutor
+
+    from emorl.experiments.sweep import _stop_workers_on_signal
+
+    before = {each: signal.getsignal(each) for each in (signal.SIGTERM, signal.SIGINT)}
+    try:
+        with ProcessPoolExecutor(1) as pool:
+            _stop_workers_on_signal(pool)()  # no signal came: the handlers before are back
+            assert {each: signal.getsignal(each) for each in before} == before
+            restore = _stop_workers_on_signal(pool)
+            with pytest.raises(KeyboardInterrupt):
+                os.kill(os.getpid(), signal.SIGTERM)
+                time.sleep(5)  # the handler runs before this ends
+            restore()
+            assert signal.getsignal(signal.SIGTERM) is signal.SIG_DFL
+            assert signal.getsignal(signal.SIGINT) is signal.SIG_DFL
+    finally:
+        for each, handler in before.items():
+            signal.signal(each, handler)
+
+
 def test_record_seeds_keep_only_their_rollouts_in_one_shared_batch(tmp_path):
     changes = dict(set=("duration=6", "figures=false"), backend="serial", workers=1)
     kept = sweep(tiny(tmp_path, "kept", record_seeds=(1,), **changes))

@@ -34,8 +34,9 @@ With --physics warp: the MuJoCo Warp backend instead, at --worlds robots in one 
 (default 1k, 4k, 16k and 64k): robot control-steps and physics steps per second of its
 physics alone (its rows left on the device), with MuJoCo Warp's deterministic mode on and
 off, and of the full loop with the rules and the mind in torch on warp's device and in numpy
-on the host (the rows copied there every step); the device's memory and this process's
-peak. Times are wall-clock here (the device does the work; each timed run ends by waiting
+on the host (the rows copied there every step); on a GPU the device's memory (the high
+marks of warp's pool and of torch's allocations: the rules and the minds), on a CPU this
+process's peak. Times are wall-clock here (the device does the work; each timed run ends by waiting
 for the device), steady state as above.
 
 docs/performance.md explains the method and records the figures.
@@ -260,9 +261,18 @@ def _finish(device) -> None:
         torch.cuda.synchronize(device)
 
 
-def warp_loop(n: int, seconds: float, arrays: str) -> float:
-    """Wall seconds of the full loop of `emorl run` over n warp robots for `seconds`, the
-    rules and the mind on `arrays` (torch on warp's device, or numpy on the host)."""
+def warp_loop(n: int, seconds: float, arrays: str, device: str) -> float:
+    """Wall seconds of the full loop of `emorl run` over n warp robots on warp `device` for
+    `seconds`, the rules and the mind on `arrays` (torch on that device, or numpy on the
+    host)."""
+    from emorl.world.warp_robots import import_warp
+
+    wp, _ = import_warp()
+    with wp.ScopedDevice(device):  # the batch takes warp's default device
+        return _warp_loop(n, seconds, arrays)
+
+
+def _warp_loop(n: int, seconds: float, arrays: str) -> float:
     arena = load_arena()
     with tempfile.TemporaryDirectory() as tmp:
         folders = [Path(tmp) / str(b) for b in range(n)]
@@ -311,13 +321,16 @@ def warp_main(args: argparse.Namespace) -> None:
         loop_rate = {}
         for arrays in ("torch", "numpy"):
             loop = min(
-                warp_loop(n, args.long, arrays) - warp_loop(n, args.short, arrays)
+                warp_loop(n, args.long, arrays, device) - warp_loop(n, args.short, arrays, device)
                 for _ in range(args.repeats)
             )
             loop_rate[arrays] = n * (long - short) / loop
         memory = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
-        if wp.get_device(device).is_cuda:
-            memory = wp.get_mempool_used_mem_high(device) / 2**20
+        if wp.get_device(device).is_cuda:  # warp's pool and torch's (the minds), high marks
+            import torch
+
+            torch_mb = torch.cuda.max_memory_allocated(wp.device_to_torch(device)) / 2**20
+            memory = wp.get_mempool_used_mem_high(device) / 2**20 + torch_mb
         print(f"{n:>7} | {per_second[True]:>21,.0f} | {per_second[True] * substeps:>15,.0f} |"
               f" {per_second[False]:>17,.0f} | {loop_rate['torch']:>11,.0f} |"
               f" {loop_rate['numpy']:>11,.0f} | {memory:>9,.0f}")  # fmt: skip

@@ -88,7 +88,11 @@ def default_folder(seed: int) -> Path:
     return Path("runs") / f"run-{seed}-{stamp}"
 
 
-def metadata(config: RunConfig, arena: Arena, batch: int, position: int) -> dict[str, Any]:
+def metadata(
+    config: RunConfig, arena: Arena, batch: int, position: int, arrays: str
+) -> dict[str, Any]:
+    """What made a run's numbers: versions, the machine's numeric kernels, the model, the
+    backends (`arrays`: what `arrays_about` says of the batch's), the batch and the body."""
     return {
         "emorl": emorl.__version__,
         "mujoco": mujoco.__version__,
@@ -102,6 +106,7 @@ def metadata(config: RunConfig, arena: Arena, batch: int, position: int) -> dict
         "control_timestep": config.task.control_timestep,
         "physics_timestep": float(arena.model.opt.timestep),
         "physics": physics_about(config.physics),
+        "arrays": arrays,
         "behaviours": list(BEHAVIOURS),
         "emotions": list(EMOTIONS),
         "sensations": list(SENSATIONS),
@@ -120,6 +125,17 @@ def physics_about(physics: str) -> str:
     return f"mujoco {mujoco.__version__}"
 
 
+def arrays_about(xp: Any, device: Any) -> str:
+    """The array library the rules and the minds run on, and its device, as a run's
+    metadata records it: `arrays = "auto"` resolves by machine, and torch's runs round
+    otherwise than numpy's."""
+    if xp is NUMPY:
+        return f"numpy {np.__version__}"
+    import torch
+
+    return f"torch {torch.__version__} on {device}"
+
+
 def body_ranges(rules: Foraging) -> list[BodyRanges]:
     """What each mind must know of its body, read from the task's compiled model and rules."""
     return [
@@ -130,7 +146,7 @@ def body_ranges(rules: Foraging) -> list[BodyRanges]:
             max_eating_rate=float(rate),
             full_speed=rules.full_speed,
         )
-        for rate in rules.eating_rate
+        for rate in to_numpy(rules.eating_rate)
     ]
 
 
@@ -160,7 +176,7 @@ def rollout_row(
     step: int, rules: Foraging, rows: np.ndarray, obs: dict, command: np.ndarray, m: MindStep
 ) -> dict[str, Any]:
     """One rollout row of every run: the state before this control step's physics."""
-    food, counters, layout = rules.food, rules.counters, rules.layout
+    food, counters, layout, xp = rules.food, rules.counters, rules.layout, rules.xp
     position = layout.position(rows)
     return {
         "step": step,
@@ -179,7 +195,7 @@ def rollout_row(
         "bump": obs["bump"] > 0.0,
         "lamp_lit": obs["lamps_lit"] > 0.0,
         "lamp_energy": food.energy,
-        "lamp_window": food.window * rules.dt,
+        "lamp_window": xp.astype(food.window, xp.float64) * rules.dt,
         "deaths": counters.deaths,
         "collisions": counters.collisions,
         "eaten": counters.eaten,
@@ -232,9 +248,11 @@ def run_batch(
         records.prepare_run_folder(folder, overwrite=config.overwrite)
         for config, folder in zip(configs, trial_folders, strict=True)
     ]
+    arrays = arrays_about(*arrays_for(first.physics, first.arrays))
     for b, (config, folder) in enumerate(zip(configs, written, strict=True)):
         records.write_json(folder / folders.CONFIG_FILE, to_dict(config))
-        records.write_json(folder / folders.METADATA_FILE, metadata(config, arena, len(configs), b))
+        about = metadata(config, arena, len(configs), b, arrays)
+        records.write_json(folder / folders.METADATA_FILE, about)
         (folder / folders.MODEL_FILE).write_text(arena.xml)
     if on_start is not None:
         for folder in written:
@@ -274,9 +292,10 @@ def _on_host(value: Any) -> Any:
     return to_numpy(value) if hasattr(value, "__dlpack__") else value
 
 
-def _rows_of(value: Any, trials: list[int]) -> Any:
-    """The recorded trials' part of one rollout value: (B, ...) arrays, or one for all."""
-    return value[trials] if isinstance(value, np.ndarray) and value.ndim else value
+def _rows_of(value: Any, trials: Any) -> Any:
+    """The recorded trials' part of one rollout value: (B, ...) arrays of any namespace,
+    or one value for all."""
+    return value[trials] if getattr(value, "ndim", 0) else value
 
 
 class Batch:
@@ -302,6 +321,8 @@ class Batch:
         self.recorded = [b for b, c in enumerate(configs) if c.record]
         """The trials that keep a rollout (the writer's runs, in this order)."""
         self._slot = {b: k for k, b in enumerate(self.recorded)}
+        self._recorded_index = self.xp.asarray(self.recorded, dtype=self.xp.int64, device=device)
+        """`recorded` as an index on the batch's device: its rows are taken there."""
         if self.recorded:
             schemas = [
                 records.rollout_schema(self.mind.choices[b], arena.n_lamps) for b in self.recorded
@@ -350,7 +371,7 @@ class Batch:
         if self.writer is not None:
             row = rollout_row(step, rules, robots.rows, obs, command, m)
             if len(self.recorded) < len(self.configs):
-                row = {key: _rows_of(value, self.recorded) for key, value in row.items()}
+                row = {key: _rows_of(value, self._recorded_index) for key, value in row.items()}
             if self.xp is not NUMPY:  # the recorded trials' rows only come to the host
                 row = {key: _on_host(value) for key, value in row.items()}
             self.writer.append(row)

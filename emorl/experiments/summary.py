@@ -38,7 +38,7 @@ def mood_sign(dominant: Any, negative: Any = NEGATIVE, xp: Any = NUMPY) -> Any:
 
 class Tally:
     """Running sums over B runs (one row each), and each run's learning curve; on the
-    namespace `xp` and `device` of the batch's observations (`to`: back to the host)."""
+    namespace `xp` and `device` of the batch's observations (`to_host`: back to numpy)."""
 
     def __init__(
         self,
@@ -118,16 +118,19 @@ class Tally:
     def _close_window(self, counters: Counters) -> None:
         n, start = self.window_steps, self._window_start
         hours = n * self.dt / HOUR
-        rates = {
-            "deaths_per_hour": (counters.deaths - start.deaths) / hours,
-            "collisions_per_hour": (counters.collisions - start.collisions) / hours,
-            "eaten_per_hour": (counters.eaten - start.eaten) / hours,
+        counts = {
+            "deaths_per_hour": counters.deaths - start.deaths,
+            "collisions_per_hour": counters.collisions - start.collisions,
+            "eaten_per_hour": counters.eaten - start.eaten,
         }
         now = self._counts()
-        rates.update({k: (now[k] - self._window_counts[k]) / hours for k in now})
-        rates["hungry_fraction"] = (self.hungry_steps - self._window_hungry) / n
+        counts.update({k: now[k] - self._window_counts[k] for k in now})
+        hungry = to_numpy(self.hungry_steps - self._window_hungry)
         self._window_counts, self._window_hungry = now, self._copy(self.hungry_steps)
-        rates = {name: to_numpy(value) for name, value in rates.items()}  # once a window
+        # To the host once a window, then divided there in float64 (torch would divide
+        # integer counts in its default float32).
+        rates = {name: to_numpy(value) / hours for name, value in counts.items()}
+        rates["hungry_fraction"] = hungry / n
         energy, reward = to_numpy(self._window_energy), to_numpy(self._window_reward)
         for run, curve in enumerate(self.curves):
             point = {

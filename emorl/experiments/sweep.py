@@ -356,7 +356,8 @@ def _stop_worker(signum, frame) -> None:
     """A worker's SIGINT: stop the running batch as Ctrl-C does (its trials keep their rows
     and say where they stopped), and start no other. Installed by the worker itself: a
     sweep started as a background job inherits SIGINT ignored."""
-    if _STOPPED.is_set():  # already stopping (Ctrl-C's SIGINT, then the sweep's): let it
+    if _STOPPED.is_set():  # Ctrl-C's SIGINT, then the sweep's: this one is the echo, and
+        signal.signal(signal.SIGINT, signal.SIG_DFL)  # another (a second Ctrl-C) kills
         return
     _STOPPED.set()
     raise KeyboardInterrupt
@@ -486,7 +487,7 @@ def _processes(work, threads: int, workers: int, progress) -> Iterator[list[dict
     with context.Manager() as manager, ProcessPoolExecutor(workers, mp_context=context) as pool:
         queue = manager.Queue()
         pending = {pool.submit(run_trials, batch, threads, queue.put) for batch in work}
-        previous = _stop_workers_on_signal(pool)
+        restore = _stop_workers_on_signal(pool)
         try:
             while pending:
                 done, pending = wait(pending, timeout=0.5, return_when=FIRST_COMPLETED)
@@ -499,24 +500,26 @@ def _processes(work, threads: int, workers: int, progress) -> Iterator[list[dict
                 future.cancel()
             raise
         finally:
-            for signum, handler in previous.items():
-                signal.signal(signum, handler)
+            restore()
 
 
-def _stop_workers_on_signal(pool) -> dict[int, Any]:
+def _stop_workers_on_signal(pool) -> Callable[[], None]:
     """A sweep told to stop, by `kill` (SIGTERM) or by a SIGINT that reached it alone (not
     its process group, as a terminal's Ctrl-C does), stops as after Ctrl-C: its workers get
     SIGINT, so each running trial keeps its rows and says where it stopped, and the sweep
     ends. Without this the workers, in their own processes, ran on to their batches' end
     after the sweep had said it was interrupted. A SIGINT the sweep was started ignoring
-    (a script's background job) stays ignored. Returns the handlers before, to restore."""
+    (a script's background job) stays ignored. Returns what puts the handlers back, unless
+    a signal came: then a second one still kills at once while the workers wind up."""
     if threading.current_thread() is not threading.main_thread():
-        return {}  # signal handlers belong to the main thread
+        return lambda: None  # signal handlers belong to the main thread
     wanted = [signal.SIGTERM]
     if signal.getsignal(signal.SIGINT) is not signal.SIG_IGN:
         wanted.append(signal.SIGINT)
+    stopped = threading.Event()
 
     def stop(signum, frame):
+        stopped.set()
         for each in wanted:  # a second signal kills at once
             signal.signal(each, signal.SIG_DFL)
         for process in list(pool._processes.values()):  # the pool's workers (no public API)
@@ -524,7 +527,16 @@ def _stop_workers_on_signal(pool) -> dict[int, Any]:
                 os.kill(process.pid, signal.SIGINT)
         raise KeyboardInterrupt
 
-    return {each: signal.signal(each, stop) for each in wanted}
+    previous = {each: signal.signal(each, stop) for each in wanted}
+
+    def restore() -> None:
+        if stopped.is_set():
+            return
+        for each, handler in previous.items():
+            if handler is not None:  # None: a handler installed outside Python
+                signal.signal(each, handler)
+
+    return restore
 
 
 def _ray(work, threads: int, workers: int, address: str, progress):

@@ -202,8 +202,12 @@ class OnDevice:
     def __len__(self) -> int:
         return len(self.world)
 
-    def __getattr__(self, name: str) -> Any:  # failed, alive, stop, close, sense, models ...
+    def __getattr__(self, name: str) -> Any:  # failed, alive, stop, close, models ...
         return getattr(self.world, name)
+
+    def sense(self) -> None:
+        self.world.sense()
+        self.rows = self._there(self.world.rows)
 
     def place(self, robot: int, x: float, y: float, heading: float) -> None:
         self.world.place(robot, x, y, heading)

@@ -218,7 +218,9 @@ class Foraging:
         """Run the rules on another array namespace's device (torch, beside a GPU physics
         whose `World` gives its rows there): the per-robot numbers, the body's layout and
         the sensors' tables and shadows move there, and the rules take and give arrays of
-        `xp`. Before `reset`."""
+        `xp`. Before `reset`, from numpy only: the rules are built for one namespace."""
+        if self.xp is not NUMPY:
+            raise ValueError("Foraging.to: these rules already run off numpy; build new ones")
         if xp is NUMPY:
             return self
         host = {name: getattr(self, name) for name in self.ON_HOST}

@@ -76,10 +76,11 @@ def import_warp():
 
 
 def warp_device(name: str = "") -> str:
-    """The warp device to run on: `name`, or warp's preferred one (the GPU if there is one)."""
+    """The warp device to run on: `name`, or warp's default one (the first GPU if there is
+    one, or the device of an enclosing `wp.ScopedDevice`)."""
     wp, _ = import_warp()
     if not name:
-        return str(wp.get_preferred_device())
+        return str(wp.get_device())
     try:
         return str(wp.get_device(name))
     except Exception as err:
