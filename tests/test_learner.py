@@ -11,7 +11,13 @@ import numpy as np
 import pytest
 import torch
 
-from emorl.mind.learner import LearnerConfig, QLearner, boltzmann_probabilities, learner_random
+from emorl.mind.learner import (
+    PARAM_NAMES,
+    LearnerConfig,
+    QLearner,
+    boltzmann_probabilities,
+    learner_random,
+)
 
 # A small deterministic MDP: 3 states seen through 8 feature values in [0, 1] (like feelings),
 # 3 actions. NEXT[s, a] is the state reached, REWARD[s, a] the reward; within each state the
@@ -79,8 +85,9 @@ def train(learner: QLearner, n_updates: int, seed: int) -> None:
         learner.update(FEATURES[s], int(a), float(REWARD[s, a]), FEATURES[NEXT[s, a]])
 
 
-def test_q_values_converge_to_value_iteration():
-    cfg = LearnerConfig()
+@pytest.mark.parametrize("float_bits", [64, 32])
+def test_q_values_converge_to_value_iteration(float_bits):
+    cfg = LearnerConfig(float_bits=float_bits)
     learner = One(N_FEATURES, N_ACTIONS, cfg, seed=0)
     train(learner, n_updates=4000, seed=1)
 
@@ -298,6 +305,8 @@ def test_boltzmann_is_stable_for_extreme_values():
         ("init_scale", -1.0),
         ("initial_value", float("nan")),
         ("torch_threads", -1),
+        ("float_bits", 16),
+        ("float_bits", 32.0),
     ],
 )
 def test_invalid_config_names_the_field(field, value):
@@ -320,13 +329,14 @@ def test_invalid_inputs_are_refused():
 # Batches
 
 
-def test_robots_of_a_batch_learn_as_they_would_alone():
+@pytest.mark.parametrize("float_bits", [64, 32])
+def test_robots_of_a_batch_learn_as_they_would_alone(float_bits):
     """Robots with different learning rates, discounts and replay rates, deciding at
     different steps, each end with the weights they reach alone, bit for bit."""
     configs = [
-        LearnerConfig(),
-        LearnerConfig(learning_rate=0.05, replay_rate=5.0),
-        LearnerConfig(discount_seconds=10.0, initial_value=10.0),
+        LearnerConfig(float_bits=float_bits),
+        LearnerConfig(learning_rate=0.05, replay_rate=5.0, float_bits=float_bits),
+        LearnerConfig(discount_seconds=10.0, initial_value=10.0, float_bits=float_bits),
     ]
     seeds = [3, 4, 5]
     together = QLearner(configs, N_FEATURES, N_ACTIONS, learner_random(seeds))
@@ -353,16 +363,64 @@ def test_robots_of_a_batch_learn_as_they_would_alone():
             assert np.array_equal(together.state_dict()[name][b], value), (b, name)
 
 
-def test_the_same_learner_trains_on_torch_tensors():
+@pytest.mark.parametrize(("float_bits", "atol"), [(64, 1e-9), (32, 1e-5)])
+def test_the_same_learner_trains_on_torch_tensors(float_bits, atol):
     """The networks are written against the array API: on torch they learn the same values
     (to rounding: torch's tanh and numpy's may differ in the last bit)."""
     import array_api_compat.torch as xp
 
-    on_numpy = One(N_FEATURES, N_ACTIONS, LearnerConfig(), seed=0)
-    on_torch = One(N_FEATURES, N_ACTIONS, LearnerConfig(), seed=0, xp=xp)
+    cfg = LearnerConfig(float_bits=float_bits)
+    on_numpy = One(N_FEATURES, N_ACTIONS, cfg, seed=0)
+    on_torch = One(N_FEATURES, N_ACTIONS, cfg, seed=0, xp=xp)
     assert isinstance(on_torch.w1, torch.Tensor)
+    assert on_torch.w1.dtype == getattr(torch, f"float{float_bits}")
     train(on_numpy, n_updates=500, seed=1)
     train(on_torch, n_updates=500, seed=1)
     for s in range(N_STATES):
         np.testing.assert_allclose(on_torch.values(FEATURES[s]), on_numpy.values(FEATURES[s]),
-                                   rtol=0.0, atol=1e-9)  # fmt: skip
+                                   rtol=0.0, atol=atol)  # fmt: skip
+
+
+# Precision
+
+
+def test_a_float32_learner_holds_half_the_memory_and_learns_float64s_values():
+    """float32 networks and replay memory: half the bytes, the same initial weights to
+    float32's rounding, the same replay draws, and values that stay within 1e-4 of
+    float64's through 2000 experiences with their replays (the values handed out are
+    float64 whatever the precision)."""
+    configs = {bits: LearnerConfig(float_bits=bits) for bits in (64, 32)}
+    learners = {
+        bits: QLearner([cfg] * 2, N_FEATURES, N_ACTIONS, learner_random([7, 8]))
+        for bits, cfg in configs.items()
+    }
+    wide, narrow = learners[64], learners[32]
+    arrays = {
+        bits: {k: v for k, v in vars(learner).items() if isinstance(v, np.ndarray)}
+        for bits, learner in learners.items()
+    }
+    for name in ("w1", "b1", "w2", "b2", "_replay_x", "_replay_y", "_replay_r", "_replay_s"):
+        assert arrays[32][name].dtype == np.float32, name
+        assert arrays[32][name].nbytes * 2 == arrays[64][name].nbytes, name
+    for name in PARAM_NAMES:
+        assert np.array_equal(arrays[32][name], arrays[64][name].astype(np.float32)), name
+    size = {bits: sum(v.nbytes for v in a.values()) for bits, a in arrays.items()}
+    assert size[32] < 0.55 * size[64]
+
+    rng = np.random.default_rng(9)
+    robots = np.arange(2)
+    for _ in range(2000):
+        s, a = rng.integers(N_STATES, size=2), rng.integers(N_ACTIONS, size=2)
+        seconds = rng.uniform(0.5, 5.0, 2)
+        experience = (robots, FEATURES[s], a, REWARD[s, a], FEATURES[NEXT[s, a]], seconds)
+        td = {bits: learner.learn(*experience) for bits, learner in learners.items()}
+        assert td[32].dtype == np.float64
+        np.testing.assert_allclose(td[32], td[64], rtol=0.0, atol=1e-4)
+    assert np.array_equal(narrow._replay_n, wide._replay_n)
+    assert np.array_equal(narrow._replay_due, wide._replay_due)
+    for s in range(N_STATES):
+        x = np.stack([FEATURES[s]] * 2)
+        q = {bits: learner.values(robots, x) for bits, learner in learners.items()}
+        assert q[32].dtype == np.float64
+        np.testing.assert_allclose(q[32], q[64], rtol=0.0, atol=1e-4)
+        assert not np.array_equal(q[32], q[64])  # float32 really ran

@@ -8,6 +8,10 @@ paper's own rule (0.9 per decision, values from 0) does not beat random selectio
 hour; the suite keeps a small real version: the same runs, two seeds.
 """
 
+import math
+import sys
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -96,3 +100,20 @@ def test_on_the_task_the_learner_learns_the_scale_of_its_returns(tmp_path):
         assert np.abs(last - first).max() > 2.0, (first, last)  # it learned something
         mean_reward = float(np.mean(table.column("reward").to_numpy()))
         assert np.sign(last.max()) == np.sign(mean_reward) or abs(mean_reward) < 0.05
+
+
+def test_a_float32_learner_makes_the_float64_learners_choices(tmp_path):
+    """tools/precision.py at a tiny size: over a minute of the task the learner in float32
+    keeps its Q values within 1e-4 of float64's and makes the same choices, so its robots
+    live the same minute (its metrics are float64's); it holds about half the bytes."""
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tools"))
+    import precision
+
+    result = precision.measure(
+        "mind.controller.selection=learned", seeds=2, duration=60.0, out=str(tmp_path / "p"),
+        workers=2,
+    )  # fmt: skip
+    assert result.memory[32] < 0.55 * result.memory[64], result.memory
+    assert all(at == math.inf for at in result.first_other_choice.values()), result
+    assert all(0.0 < gap < 1e-4 for gap in result.q_difference.values()), result
+    assert result.metrics[32] == result.metrics[64]

@@ -62,17 +62,25 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--out", default="sweeps/backends")
     args = parser.parse_args(argv)
     c, warp = swept("mujoco", args), swept("warp", args)
+    print(f"{args.condition}, {args.seeds} seeds x {args.duration:g} s")
+    print_equivalence("C", c, "warp", warp)
+
+
+def print_equivalence(
+    name_a: str, a: dict[str, list[float]], name_b: str, b: dict[str, list[float]]
+) -> None:
+    """Each primary metric of two samples of seeds (`METRICS`: metric -> settled values),
+    b - a tested for equivalence (TOST) at the protocol's margins, as a table."""
     config = ReportConfig()
-    print(f"{args.condition}, {args.seeds} seeds x {args.duration:g} s, last"
-          f" {config.settled_fraction:.0%}; TOST at the protocol's margins")  # fmt: skip
-    print(f"{'metric':>16} | {'C mean':>8} | {'warp mean':>9} | {'margin':>6} | "
+    print(f"last {config.settled_fraction:.0%} of each trial; TOST at the protocol's margins")
+    print(f"{'metric':>16} | {name_a + ' mean':>10} | {name_b + ' mean':>10} | {'margin':>6} | "
           f"{'difference, 95 % CI':>22} | {'TOST p':>7} | equivalent")  # fmt: skip
     for metric, margin_name in METRICS.items():
         margin = getattr(config, margin_name)
-        test = stats.equivalence(warp[metric], c[metric], margin)
-        ci = stats.difference_ci(warp[metric], c[metric])
-        mean_c, mean_warp = (sum(v) / len(v) for v in (c[metric], warp[metric]))
-        print(f"{metric:>16} | {mean_c:8.3f} | {mean_warp:9.3f} | {margin:6.3f} | "
+        test = stats.equivalence(b[metric], a[metric], margin)
+        ci = stats.difference_ci(b[metric], a[metric])
+        mean_a, mean_b = (sum(v) / len(v) for v in (a[metric], b[metric]))
+        print(f"{metric:>16} | {mean_a:10.3f} | {mean_b:10.3f} | {margin:6.3f} | "
               f"{ci.difference:+8.3f} [{ci.low:+.3f}, {ci.high:+.3f}] | {test.p_value:7.3g} |"
               f" {'yes' if test.significant(config.alpha) else 'no'}")  # fmt: skip
 

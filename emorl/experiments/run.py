@@ -60,9 +60,10 @@ SHARED_FIELDS = (
     "mind.learner.replay_size",
     "mind.learner.updates_per_decision",
     "mind.learner.torch_threads",
+    "mind.learner.float_bits",
 )
 """The fields the trials of a batch must share: they set its length, its world, or the
-shape of its arrays. Every other field is a per-robot number or choice, so trials of
+shape or precision of its arrays. Every other field is a per-robot number or choice, so trials of
 different conditions can share a batch."""
 
 

@@ -113,6 +113,14 @@ class LearnerConfig:
     condition (a decision each step or every few seconds) gets the same replay and the
     same compute: about 10 replays per behaviour-level decision."""
 
+    float_bits: int = 64
+    """Precision of the networks, the replay memory and the learner's arithmetic: 64
+    (float64) or 32 (float32). float32 halves the learner's memory (the replay memory of
+    2000 experiences is 0.30 MB a robot in float64) and the memory traffic of its every
+    operation, which is what bounds a large batch on a GPU; its numbers then differ from
+    float64's past their seventh digit, so its runs are their own, not float64's
+    (docs/engine.md says what that changes). Shared by a batch."""
+
     torch_threads: int = 1
     """Threads torch may use when the learner runs on torch tensors (set once, process
     wide). One thread per process, because these networks are far too small to gain from
@@ -135,6 +143,10 @@ class LearnerConfig:
         _check_int("replay_size", self.replay_size, minimum=0)
         if not (math.isfinite(self.replay_rate) and self.replay_rate >= 0.0):
             raise ValueError(f"replay_rate must be a finite number >= 0, got {self.replay_rate!r}")
+        if isinstance(self.float_bits, bool) or not (
+            isinstance(self.float_bits, int) and self.float_bits in FLOAT_DTYPES
+        ):
+            raise ValueError(f"float_bits must be 32 or 64, got {self.float_bits!r}")
         _check_int("torch_threads", self.torch_threads, minimum=0)
         if self.torch_threads > MAX_TORCH_THREADS:
             raise ValueError(
@@ -142,8 +154,8 @@ class LearnerConfig:
             )
 
 
-FLOAT_BYTES = 8
-"""Bytes per number of the learner's float64 arrays."""
+FLOAT_DTYPES = {32: np.float32, 64: np.float64}
+"""The learner's float dtype for each `float_bits`."""
 
 WORKING_COPIES = 4
 """Copies of the weights alive at once while they are drawn and while they learn: the
@@ -242,14 +254,20 @@ class QLearner:
             import torch
 
             torch.set_num_threads(threads)
-        for name in ("learning_rate", "discount", "discount_seconds", "temperature", "replay_rate"):
-            setattr(self, name, per_robot(configs, name))
+        dtype = FLOAT_DTYPES[shared(configs, "float_bits")]
+        self._float_name = np.dtype(dtype).name
+        for name in ("learning_rate", "discount", "discount_seconds", "temperature"):
+            setattr(self, name, per_robot(configs, name, dtype))
+        # float64 at every precision: the replays due accrue exactly, so a float32 learner
+        # draws the same replays from its stream as a float64 one.
+        self.replay_rate = per_robot(configs, "replay_rate")
 
         # Initial weights uniform in +-init_scale / sqrt(fan_in), each robot from its stream.
         params = n * n_actions * (hidden * (n_inputs + 2) + 1)
-        _check_memory("mind.learner.hidden_units", hidden, params * WORKING_COPIES * FLOAT_BYTES, n)
+        float_bytes = np.dtype(dtype).itemsize
+        _check_memory("mind.learner.hidden_units", hidden, params * WORKING_COPIES * float_bytes, n)
         replay = n * max(self.replay_size, 1) * (2 * n_inputs + 3)
-        _check_memory("mind.learner.replay_size", self.replay_size, replay * FLOAT_BYTES, n)
+        _check_memory("mind.learner.replay_size", self.replay_size, replay * float_bytes, n)
         shapes = {
             "w1": ((n_actions, hidden, n_inputs), n_inputs),
             "b1": ((n_actions, hidden), n_inputs),
@@ -264,15 +282,15 @@ class QLearner:
             value = (2.0 * u.reshape(n, *shape) - 1.0) * bound
             if name == "b2":
                 value = value + per_robot(configs, "initial_value")[:, None]
-            setattr(self, name, np.ascontiguousarray(value))
+            setattr(self, name, np.ascontiguousarray(value, dtype=dtype))
 
         # The replay buffers: per robot, a ring of its most recent experiences.
         size = max(self.replay_size, 1)
-        self._replay_x = np.zeros((n, size, n_inputs))
-        self._replay_y = np.zeros((n, size, n_inputs))
+        self._replay_x = np.zeros((n, size, n_inputs), dtype=dtype)
+        self._replay_y = np.zeros((n, size, n_inputs), dtype=dtype)
         self._replay_a = np.zeros((n, size), dtype=np.int64)
-        self._replay_r = np.zeros((n, size))
-        self._replay_s = np.zeros((n, size))
+        self._replay_r = np.zeros((n, size), dtype=dtype)
+        self._replay_s = np.zeros((n, size), dtype=dtype)
         self._replay_n = np.zeros(n, dtype=np.int64)
         self._replay_due = np.zeros(n)
         self.to(xp)
@@ -288,6 +306,16 @@ class QLearner:
     def __len__(self) -> int:
         return len(self.learning_rate)
 
+    @property
+    def float(self) -> Any:
+        """The dtype of the networks and the replay memory, in this learner's namespace
+        (`LearnerConfig.float_bits`)."""
+        return getattr(self.xp, self._float_name)
+
+    def _as_float64(self, x: Any) -> Any:
+        """x as float64: what the learner hands out, whatever its own precision."""
+        return self.xp.astype(x, self.xp.float64, copy=False)
+
     def _params(self, robots: np.ndarray, action: np.ndarray | None = None) -> list[Any]:
         """The networks of `robots`: every behaviour's, or the one `action` each."""
         index = robots if action is None else (robots, action)
@@ -297,7 +325,7 @@ class QLearner:
         """(k, A) Q value of every behaviour of each robot in `robots` (k,) at its state x."""
         x = self._as_input(x, robots.shape[0])
         q, _ = forward(self.xp, *self._params(robots), x)
-        return q
+        return self._as_float64(q)
 
     def select(self, robots: np.ndarray, q: np.ndarray, u: np.ndarray) -> np.ndarray:
         """(k,) a behaviour for each robot, drawn from the Boltzmann-Gibbs distribution over
@@ -327,10 +355,14 @@ class QLearner:
         td_error = self.update(robots, x, action, reward, y, seconds)
         if self.replay_size == 0:
             return td_error
+        k = robots.shape[0]
+        x, y = self._as_input(x, k), self._as_input(y, k)
+        reward = xp.asarray(reward, dtype=self.float, device=self.device)
+        seconds = xp.asarray(seconds, dtype=xp.float64, device=self.device)
         slot = self._replay_n[robots] % self.replay_size
         self._replay_x[robots, slot], self._replay_y[robots, slot] = x, y
         self._replay_a[robots, slot], self._replay_r[robots, slot] = action, reward
-        self._replay_s[robots, slot] = seconds
+        self._replay_s[robots, slot] = xp.astype(seconds, self.float)
         self._replay_n[robots] += 1
         stored = xp.minimum(self._replay_n[robots], self.replay_size)
         self._replay_due[robots] += self.replay_rate[robots] * seconds
@@ -354,8 +386,8 @@ class QLearner:
         where `discount_seconds` is set (see LearnerConfig)."""
         xp = self.xp
         gamma, tau = self.discount[robots], self.discount_seconds[robots]
-        reward = xp.asarray(reward, dtype=xp.float64, device=self.device)
-        seconds = xp.asarray(seconds, dtype=xp.float64, device=self.device)
+        reward = xp.asarray(reward, dtype=self.float, device=self.device)
+        seconds = xp.asarray(seconds, dtype=self.float, device=self.device)
         g = gamma ** (seconds / xp.where(tau > 0.0, tau, 1.0))
         timed = reward * (1.0 - g) / (1.0 - gamma) + g * next_value
         return xp.where(tau > 0.0, timed, reward + gamma * next_value)
@@ -393,7 +425,7 @@ class QLearner:
                 f"duration (finite, > 0)"
             )
         self._as_input(x, k), self._as_input(y, k)
-        return self._step(robots, x, action, reward, y, seconds)
+        return self._as_float64(self._step(robots, x, action, reward, y, seconds))
 
     def _step(self, robots, x, action, reward, y, seconds) -> np.ndarray:
         """`update` on experiences already checked (new ones, or replayed ones)."""
@@ -422,7 +454,7 @@ class QLearner:
 
     def _as_input(self, x: np.ndarray, k: int) -> np.ndarray:
         """k state vectors, refusing the wrong shape."""
-        x = self.xp.asarray(x, dtype=self.xp.float64, device=self.device)
+        x = self.xp.asarray(x, dtype=self.float, device=self.device)
         if tuple(x.shape) != (k, self.n_inputs):
             shape = tuple(x.shape)
             raise ValueError(f"states must have shape ({k}, {self.n_inputs}), got {shape}")
@@ -438,7 +470,7 @@ class QLearner:
             current = getattr(self, name)
             if name not in state:
                 raise ValueError(f"state_dict is missing {name!r}")
-            value = np.asarray(state[name], dtype=np.float64)
+            value = np.asarray(state[name], dtype=self._float_name)
             if value.shape != tuple(current.shape):
                 raise ValueError(
                     f"state_dict {name!r} has shape {value.shape}, expected {tuple(current.shape)}"
