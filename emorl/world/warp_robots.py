@@ -30,6 +30,7 @@ from __future__ import annotations
 
 import copy
 from collections.abc import Sequence
+from typing import Any
 
 import mujoco as mj
 import numpy as np
@@ -158,20 +159,21 @@ class WarpRobots:
     def __len__(self) -> int:
         return len(self.alive)
 
-    def _here(self, value: np.ndarray):
+    def _here(self, value: np.ndarray) -> Any:
         """A host array where the rows live: itself, or a torch tensor on warp's device."""
         if not self.on_device:
             return value
         return torch.as_tensor(np.ascontiguousarray(value), device=self.torch_device)
 
-    def _readings(self):
+    def _readings(self) -> Any:
         """Every world's sensordata as float64 rows where they live (one copy out, or a
         conversion on the device)."""
         if self.on_device:
             return self._sensordata.to(torch.float64)
         return self.data.sensordata.numpy().astype(np.float64)
 
-    def _where_alive(self, rows):
+    def _where_alive(self, rows: Any) -> Any:
+        """The new rows of running worlds; a stopped world keeps its last ones."""
         if self.on_device:
             return torch.where(self._alive[:, None], rows, self.rows)
         return np.where(self.alive[:, None], rows, self.rows)
@@ -219,7 +221,8 @@ class WarpRobots:
             rows = self._readings()
         self.rows = self._where_alive(rows)
 
-    def set_lamps(self, lit) -> None:
+    def set_lamps(self, lit: Any) -> None:
+        """Switch each world's lamps to (B, L) lit (the light proxy reads `lit`)."""
         if self.on_device:
             self.lit = torch.as_tensor(lit, dtype=torch.bool, device=self.torch_device).clone()
         else:
@@ -274,6 +277,6 @@ class WarpRobots:
         self.rows = self._where_alive(rows)
 
     @staticmethod
-    def _finite(state):
+    def _finite(state: Any) -> Any:
         """(B,) whether each world's state is finite and not huge, on the device."""
         return torch.all(torch.isfinite(state) & (torch.abs(state) < HUGE_STATE), dim=1)
