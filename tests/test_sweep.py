@@ -324,7 +324,9 @@ def test_once_a_sweep_is_told_to_stop_a_second_signal_kills_it_at_once():
                 time.sleep(5)  # the handler runs before this ends
             restore()
             assert signal.getsignal(signal.SIGTERM) is signal.SIG_DFL
-            assert signal.getsignal(signal.SIGINT) is signal.SIG_DFL
+            ignored = before[signal.SIGINT] is signal.SIG_IGN  # a background job's stays so
+            expected = signal.SIG_IGN if ignored else signal.SIG_DFL
+            assert signal.getsignal(signal.SIGINT) is expected
     finally:
         for each, handler in before.items():
             signal.signal(each, handler)
