@@ -55,7 +55,7 @@ def trial_rollout(out: Path, first_seed: int, seeds: int, seed: int, duration: f
     return root / "trials" / folder_name(CONDITION.split(".")[-1]) / f"seed-{seed}"
 
 
-def first_difference(a: Path, b: Path) -> str:
+def compare_bits(a: Path, b: Path) -> str:
     """'the same bit for bit', or where two rollouts first part (step and column)."""
     x, y = (pq.read_table(f / folders.ROLLOUT_FILE) for f in (a, b))
     if x.num_rows != y.num_rows:
@@ -96,7 +96,7 @@ def main(argv: list[str] | None = None) -> None:
         print(f"2. batch invariance: seed {seed} alone and in a batch of {args.batch}", flush=True)
         alone = trial_rollout(out / "alone", seed, 1, seed, args.invariance_duration)
         batch = trial_rollout(out / "batch", 0, args.batch, seed, args.invariance_duration)
-        print(f"   {args.invariance_duration:g} s: {first_difference(alone, batch)}", flush=True)
+        print(f"   {args.invariance_duration:g} s: {compare_bits(alone, batch)}", flush=True)
     if "backends" not in args.skip:
         print(f"3. the backends' equivalence (tools/backends.py), {args.seeds} seeds", flush=True)
         backends_main(["--condition", CONDITION, "--seeds", str(args.seeds), "--duration",
