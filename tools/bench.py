@@ -36,8 +36,8 @@ physics alone (its rows left on the device), with MuJoCo Warp's deterministic mo
 off, and of the full loop with the rules and the mind in torch on warp's device and in numpy
 on the host (the rows copied there every step); on a GPU the device's memory (the high
 marks of warp's pool and of torch's allocations: the rules and the minds), on a CPU this
-process's peak. Times are wall-clock here (the device does the work; each timed run ends by waiting
-for the device), steady state as above.
+process's peak. Times are wall-clock here (the device does the work; each timed run ends by
+waiting for the device), steady state as above.
 
 docs/performance.md explains the method and records the figures.
 """

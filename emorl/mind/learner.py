@@ -424,7 +424,7 @@ class QLearner:
                 f"seconds = {seconds!r}: with discount_seconds set, pass the experience's "
                 f"duration (finite, > 0)"
             )
-        self._as_input(x, k), self._as_input(y, k)
+        x, y = self._as_input(x, k), self._as_input(y, k)  # checked once, then used
         return self._as_float64(self._step(robots, x, action, reward, y, seconds))
 
     def _step(self, robots, x, action, reward, y, seconds) -> np.ndarray:
