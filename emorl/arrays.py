@@ -18,9 +18,14 @@ from __future__ import annotations
 import math
 import types
 from collections.abc import Sequence
-from typing import Any
+from typing import Any, TypeAlias
 
 import numpy as np
+
+Array: TypeAlias = Any
+"""A batch's array: a numpy array beside the C physics, a torch tensor on a device backend.
+The rules and the mind take either and find its operations with `namespace(x)`; the alias is
+`Any` because numpy and torch arrays share no type."""
 
 STREAMS = ("world", "mind", "learner", "body")
 """A trial's random streams, spawned in this order from one `numpy.random.SeedSequence`:

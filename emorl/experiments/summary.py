@@ -13,7 +13,7 @@ from typing import Any
 
 import numpy as np
 
-from emorl.arrays import NUMPY, move, to_numpy
+from emorl.arrays import NUMPY, Array, move, to_numpy
 from emorl.mind.controller import MindStep
 from emorl.mind.emotions import MOODS, POSITIVE
 from emorl.world.task import Counters
@@ -83,7 +83,7 @@ class Tally:
     def _copy(self, x: Any) -> Any:
         return self.xp.asarray(x, copy=True)
 
-    def add(self, obs: Mapping[str, np.ndarray], m: MindStep, counters: Counters) -> None:
+    def add(self, obs: Mapping[str, Array], m: MindStep, counters: Counters) -> None:
         if self._window_start is None:
             self._window_start = counters.copy()
         energy = obs["energy"]

@@ -17,7 +17,7 @@ from typing import Any, Literal
 
 import numpy as np
 
-from emorl.arrays import NUMPY, Random, move, per_robot, seed_streams, shared
+from emorl.arrays import NUMPY, Array, Random, move, per_robot, seed_streams, shared
 from emorl.mind.behaviours import (
     AVOID,
     BEHAVIOURS,
@@ -150,25 +150,25 @@ class MindConfig:
 class MindStep:
     """What the minds of B robots did on one control step (the rollout records it)."""
 
-    sensations: np.ndarray
+    sensations: Array
     """(B, 8)"""
-    feelings: np.ndarray
+    feelings: Array
     """(B, 8)"""
-    hormones: np.ndarray
+    hormones: Array
     """(B, 8)"""
-    intensities: np.ndarray
+    intensities: Array
     """(B, 4)"""
-    dominant: np.ndarray
+    dominant: Array
     """(B,) index into EMOTIONS, or NEUTRAL."""
-    reward: np.ndarray
+    reward: Array
     """(B,) this step's reward signal (emotion or sensation)."""
-    choice: np.ndarray
+    choice: Array
     """(B,) behaviour (or primitive action) in force."""
-    decision: np.ndarray
+    decision: Array
     """(B,) a new choice was made this step (the previous one was evaluated)."""
-    q: np.ndarray
+    q: Array
     """(B, A) Q values at the latest decision (NaN for baselines)."""
-    td_error: np.ndarray
+    td_error: Array
     """(B,) TD error of the latest learning update (NaN when none this step)."""
 
 
@@ -176,13 +176,13 @@ class MindStep:
 class Felt:
     """What the minds of B robots feel on one control step, before any decision."""
 
-    sensations: np.ndarray
+    sensations: Array
     """(B, 8) the sensations."""
     state: EmotionState
     """Hormones, feelings, emotion intensities and the dominant emotion."""
-    reward: np.ndarray
+    reward: Array
     """(B,) the reward signal each robot's controller uses (emotion or sensation)."""
-    perceived: np.ndarray
+    perceived: Array
     """(B, 8) what each robot's learner sees: feelings, or raw sensations."""
 
 
@@ -205,7 +205,7 @@ class Mind:
         self,
         configs: Sequence[MindConfig],
         ranges: Sequence[BodyRanges],
-        sensor_angles: np.ndarray,
+        sensor_angles: Array,
         dt: float,
         seeds: Sequence[int],
     ):
@@ -286,7 +286,7 @@ class Mind:
         self.reward_sum = xp.zeros(n, dtype=xp.float64, device=device)
         self.q = xp.full((n, self.n_choices), math.nan, dtype=xp.float64, device=device)
 
-    def sensation_reward(self, s: np.ndarray) -> np.ndarray:
+    def sensation_reward(self, s: Array) -> Array:
         """(B,) a monolithic reward from the raw sensations, clipped to [-1, 1]."""
         value = (
             self.reward_eating * s[:, EATING]
@@ -296,7 +296,7 @@ class Mind:
         )
         return self.xp.clip(value, -1.0, 1.0)
 
-    def triggered(self, dominant: np.ndarray, intensity: np.ndarray) -> np.ndarray:
+    def triggered(self, dominant: Array, intensity: Array) -> Array:
         """(B,) whether each robot re-evaluates its behaviour now, by its trigger."""
         xp, n = self.xp, self.steps_in_choice
         emotion = (n >= self.min_steps) & (
@@ -308,7 +308,7 @@ class Mind:
         by_trigger = xp.where(self.trigger == EMOTION, emotion, interval | (self.trigger == STEP))
         return (self.choice < 0) | by_trigger
 
-    def arbiter(self, s: np.ndarray, obs: Mapping[str, np.ndarray]) -> np.ndarray:
+    def arbiter(self, s: Array, obs: Mapping[str, Array]) -> Array:
         """(B,) hand-written coordination: the reference a learner should approach.
 
         Seek a lit lamp when hungry; once a bump has released food (odour), avoid, which
@@ -324,7 +324,7 @@ class Mind:
         searching = xp.where(hungry, SEEK, xp.where(close, AVOID, WALL))
         return xp.where(s[:, SMELL] > 0.0, released, searching)
 
-    def feel(self, obs: Mapping[str, np.ndarray]) -> Felt:
+    def feel(self, obs: Mapping[str, Array]) -> Felt:
         """One control step of every robot's feelings: sensations, emotions, the reward."""
         xp = self.xp
         sensations = self.sensations.update(obs)
@@ -339,7 +339,7 @@ class Mind:
             perceived = xp.where(self.feelings[:, None], perceived, sensations)
         return Felt(sensations, state, reward, perceived)
 
-    def begin(self, decision: np.ndarray, choice: np.ndarray, felt: Felt) -> None:
+    def begin(self, decision: Array, choice: Array, felt: Felt) -> None:
         """The robots that decided start their choice now (its start state and fresh sums);
         then every robot counts this step and its reward toward the choice in force."""
         xp = self.xp
@@ -356,7 +356,7 @@ class Mind:
         self.steps_in_choice = self.steps_in_choice + 1
         self.reward_sum = self.reward_sum + felt.reward
 
-    def command(self, choice: np.ndarray, obs: Mapping[str, np.ndarray]) -> np.ndarray:
+    def command(self, choice: Array, obs: Mapping[str, Array]) -> Array:
         """(B, 2) wheel commands of each robot's choice: its behaviour, or its primitive
         action at the action level."""
         xp = self.xp
@@ -369,7 +369,7 @@ class Mind:
             command = xp.where(self.action_level[:, None], chosen[:, 0], command)
         return command
 
-    def act(self, obs: Mapping[str, np.ndarray]) -> tuple[np.ndarray, MindStep]:
+    def act(self, obs: Mapping[str, Array]) -> tuple[Array, MindStep]:
         """One control step of every robot: feel, maybe decide (and learn), then act."""
         xp = self.xp
         felt = self.feel(obs)

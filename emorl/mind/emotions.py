@@ -28,7 +28,7 @@ from typing import Any
 
 import numpy as np
 
-from emorl.arrays import NUMPY, move, namespace, per_robot
+from emorl.arrays import NUMPY, Array, move, namespace, per_robot
 from emorl.mind.sensations import SENSATIONS
 
 EMOTIONS: tuple[str, ...] = ("happiness", "sadness", "fear", "anger")
@@ -231,23 +231,23 @@ def _parse(data: object) -> dict[str, object]:
 class EmotionState:
     """The emotion model's output for one step of B robots (arrays are the caller's own)."""
 
-    feelings: np.ndarray
+    feelings: Array
     """(B, 8) clip(sensation + hormone, 0, 1), in SENSATIONS order: what the robot perceives."""
 
-    hormones: np.ndarray
+    hormones: Array
     """(B, 8) the hormones that made these feelings, in SENSATIONS order."""
 
-    intensities: np.ndarray
+    intensities: Array
     """(B, 4) emotion intensities in [0, 1], in EMOTIONS order."""
 
-    dominant: np.ndarray
+    dominant: Array
     """(B,) index into EMOTIONS of the dominant emotion, or NEUTRAL."""
 
-    reward: np.ndarray
+    reward: Array
     """(B,) signed intensity of the dominant emotion: + if positive, - if negative, 0 if
     neutral."""
 
-    dominant_intensity: np.ndarray
+    dominant_intensity: Array
     """(B,) intensity of the dominant emotion (0 if neutral)."""
 
 

@@ -36,6 +36,7 @@ import numpy as np
 
 from emorl.arrays import (
     NUMPY,
+    Array,
     Random,
     move,
     namespace,
@@ -197,7 +198,7 @@ def _check_positive(name: str, value: float) -> None:
         raise ValueError(f"{name} must be a finite number > 0, got {value!r}")
 
 
-def boltzmann_probabilities(q: np.ndarray, temperature) -> np.ndarray:
+def boltzmann_probabilities(q: Array, temperature) -> Array:
     """Boltzmann-Gibbs probabilities exp(q / T) / sum exp(q / T) over the last axis, shifted by
     max(q) so that large values or small temperatures cannot overflow."""
     xp = namespace(q) if hasattr(q, "shape") else NUMPY
@@ -316,18 +317,18 @@ class QLearner:
         """x as float64: what the learner hands out, whatever its own precision."""
         return self.xp.astype(x, self.xp.float64, copy=False)
 
-    def _params(self, robots: np.ndarray, action: np.ndarray | None = None) -> list[Any]:
+    def _params(self, robots: Array, action: Array | None = None) -> list[Any]:
         """The networks of `robots`: every behaviour's, or the one `action` each."""
         index = robots if action is None else (robots, action)
         return [getattr(self, name)[index] for name in PARAM_NAMES]
 
-    def values(self, robots: np.ndarray, x: np.ndarray) -> np.ndarray:
+    def values(self, robots: Array, x: Array) -> Array:
         """(k, A) Q value of every behaviour of each robot in `robots` (k,) at its state x."""
         x = self._as_input(x, robots.shape[0])
         q, _ = forward(self.xp, *self._params(robots), x)
         return self._as_float64(q)
 
-    def select(self, robots: np.ndarray, q: np.ndarray, u: np.ndarray) -> np.ndarray:
+    def select(self, robots: Array, q: Array, u: Array) -> Array:
         """(k,) a behaviour for each robot, drawn from the Boltzmann-Gibbs distribution over
         its q (k, A) with one uniform number u (k,) from the robot's own stream."""
         xp = self.xp
@@ -337,13 +338,13 @@ class QLearner:
 
     def learn(
         self,
-        robots: np.ndarray,
-        x: np.ndarray,
-        action: np.ndarray,
-        reward: np.ndarray,
-        y: np.ndarray,
-        seconds: np.ndarray,
-    ) -> np.ndarray:
+        robots: Array,
+        x: Array,
+        action: Array,
+        reward: Array,
+        y: Array,
+        seconds: Array,
+    ) -> Array:
         """Each robot in `robots` learns from its new experience (x, action, reward, y) that
         took `seconds`, then replays remembered ones; returns the new experiences' TD errors.
 
@@ -381,7 +382,7 @@ class QLearner:
             )  # fmt: skip
         return td_error
 
-    def backup(self, robots: np.ndarray, reward: Any, next_value: Any, seconds: Any) -> Any:
+    def backup(self, robots: Array, reward: Array, next_value: Array, seconds: Array) -> Array:
         """The targets util(x, a): R + gamma * eval(y) per decision, or the semi-Markov form
         where `discount_seconds` is set (see LearnerConfig)."""
         xp = self.xp
@@ -394,13 +395,13 @@ class QLearner:
 
     def update(
         self,
-        robots: np.ndarray,
-        x: np.ndarray,
-        action: np.ndarray,
-        reward: np.ndarray,
-        y: np.ndarray,
-        seconds: np.ndarray,
-    ) -> np.ndarray:
+        robots: Array,
+        x: Array,
+        action: Array,
+        reward: Array,
+        y: Array,
+        seconds: Array,
+    ) -> Array:
         """One Q-learning backup for each robot in `robots` on its experience (x, action,
         reward, y) that took `seconds`; returns the TD errors target - Q_a(x) before it.
 
@@ -427,7 +428,7 @@ class QLearner:
         x, y = self._as_input(x, k), self._as_input(y, k)  # checked once, then used
         return self._as_float64(self._step(robots, x, action, reward, y, seconds))
 
-    def _step(self, robots, x, action, reward, y, seconds) -> np.ndarray:
+    def _step(self, robots, x, action, reward, y, seconds) -> Array:
         """`update` on experiences already checked (new ones, or replayed ones)."""
         xp = self.xp
         x, y = self._as_input(x, robots.shape[0]), self._as_input(y, robots.shape[0])
@@ -452,7 +453,7 @@ class QLearner:
             getattr(self, name)[robots, action] = value
         return td_error
 
-    def _as_input(self, x: np.ndarray, k: int) -> np.ndarray:
+    def _as_input(self, x: Array, k: int) -> Array:
         """k state vectors, refusing the wrong shape."""
         x = self.xp.asarray(x, dtype=self.float, device=self.device)
         if tuple(x.shape) != (k, self.n_inputs):

@@ -24,7 +24,7 @@ from typing import Any
 
 import numpy as np
 
-from emorl.arrays import NUMPY, move, namespace, per_robot, shared
+from emorl.arrays import NUMPY, Array, move, namespace, per_robot, shared
 from emorl.world.sensing import light_level
 
 SENSATIONS: tuple[str, ...] = (
@@ -191,7 +191,7 @@ class Sensations:
         """The paper resets restlessness when the selected behaviour changes: (B,) mask."""
         self.restlessness = self.xp.where(robots, 0.0, self.restlessness)
 
-    def is_still(self, x, y) -> np.ndarray:
+    def is_still(self, x, y) -> Array:
         """(B,) whether every position over the last window lies within the stillness radius
         of the current one (x, y), (B,) each; False until a whole window of history exists."""
         xp = namespace(x)
@@ -205,7 +205,7 @@ class Sensations:
         farthest = xp.max(dx * dx + dy * dy, axis=1)  # squared distances: no square roots
         return farthest < self.stillness_distance * self.stillness_distance
 
-    def update(self, obs: Mapping[str, np.ndarray]) -> np.ndarray:
+    def update(self, obs: Mapping[str, Array]) -> Array:
         """Advance the memoryful sensations by one step; return all eight, (B, 8)."""
         xp = namespace(obs["energy"])
         force = xp.clip(obs["contact_force"], 0.0, None)

@@ -29,6 +29,7 @@ from dm_env import specs
 
 from emorl.arrays import (
     NUMPY,
+    Array,
     Random,
     move,
     namespace,
@@ -120,15 +121,15 @@ class World(Protocol):
     """What the rules need of the physics: every robot's readings, a way to move one, and
     its lamps' lights."""
 
-    rows: np.ndarray
+    rows: Array
     """(B, nsensordata) the readings of each robot."""
-    lit: np.ndarray
+    lit: Array
     """(B, L) whether each robot's lamps are on: their MJCF lights' `active` flags, which
     the light proxy reads (a lamp whose light the MJCF turns off is never lit)."""
 
     def place(self, robot: int, x: float, y: float, heading: float) -> None: ...
 
-    def set_lamps(self, lit: np.ndarray) -> None: ...
+    def set_lamps(self, lit: Array) -> None: ...
 
 
 @dataclasses.dataclass
@@ -136,10 +137,10 @@ class Food:
     """What the lamps hold and do: (B, L), one row per robot, one column per lamp. Whether a
     lamp is lit is its light's state, in the world."""
 
-    energy: np.ndarray
-    window: np.ndarray
+    energy: Array
+    window: Array
     """Control steps left of the release window (0 = closed)."""
-    refill: np.ndarray
+    refill: Array
     """Control steps left before an emptied lamp relights (0 = not refilling)."""
 
 
@@ -147,10 +148,10 @@ class Food:
 class Counters:
     """Running totals of each robot since the start of the run: (B,) each."""
 
-    deaths: np.ndarray
-    collisions: np.ndarray
-    bumps: np.ndarray
-    eaten: np.ndarray
+    deaths: Array
+    collisions: Array
+    bumps: Array
+    eaten: Array
 
     @classmethod
     def zeros(cls, n: int, xp: Any = NUMPY, device: Any = None) -> Counters:

@@ -36,6 +36,7 @@ import mujoco as mj
 import numpy as np
 import torch
 
+from emorl.arrays import Array
 from emorl.world.khepera import Arena, lamps_active, likely_cause, place
 from emorl.world.variation import Body, apply_body
 
@@ -248,7 +249,7 @@ class WarpRobots:
         keys = np.where(mask, self._key, -1).astype(np.int32)
         return self.wp.array(keys, dtype=self.wp.int32, device=self.device)
 
-    def step(self, commands: np.ndarray) -> None:
+    def step(self, commands: Array) -> None:
         """One control step of every robot under (B, 2) wheel commands."""
         wp, mjw, m, d = self.wp, self.mjw, self.model, self.data
         self._apply_placements()
