@@ -72,24 +72,39 @@ def scenario(seed: int = 0) -> dict[str, np.ndarray]:
 
 def plot(trace: dict[str, np.ndarray], out: Path) -> None:
     t = trace["time"]
-    fig, axes = plt.subplots(3, 1, figsize=(10, 8), sharex=True)
+    fig, axes = plt.subplots(3, 1, figsize=(11, 8), sharex=True)
     for i, name in enumerate(SENSATIONS):
         axes[0].plot(t, trace["s"][:, i], label=name, lw=1)
         axes[1].plot(t, trace["h"][:, i], label=name, lw=1)
     for i, name in enumerate(EMOTIONS):
         axes[2].plot(t, trace["e"][:, i], label=name, lw=1.2)
     axes[2].axhline(EmotionConfig().selection_threshold, color="grey", ls="--", lw=0.8)
-    titles = ("sensations", "hormones", "emotion intensities (dashed: selection threshold)")
-    for ax, title in zip(axes, titles, strict=True):
-        ax.set_title(title, fontsize=10)
-        ax.legend(fontsize=7, ncol=4, loc="upper right")
+    labels = (
+        "sensation (0-1)",
+        "hormone (signed)",
+        "emotion intensity (0-1)\ndashed: selection threshold",
+    )
+    for ax, label in zip(axes, labels, strict=True):
+        ax.set_ylabel(label, fontsize=9)
+        ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1.0), frameon=False)
     phases = trace["phase"]
     starts = [0] + [i for i in range(1, len(phases)) if phases[i] != phases[i - 1]]
+    ends = starts[1:] + [len(phases)]
     for ax in axes:
-        for s in starts:
+        for s in starts[1:]:
             ax.axvline(t[s], color="black", lw=0.4, alpha=0.5)
-    for k, s in enumerate(starts):
-        axes[0].text(t[s] + 0.2, 1.04 - 0.1 * (k % 2), phases[s], fontsize=8)
+    for k, (s, e) in enumerate(zip(starts, ends, strict=True)):
+        middle = (t[s] + t[e - 1]) / 2
+        axes[0].annotate(
+            phases[s],
+            (middle, 1.0),
+            xycoords=("data", "axes fraction"),
+            xytext=(0, 2 + 9 * (k % 2)),
+            textcoords="offset points",
+            ha="center",
+            fontsize=8,
+        )
+    axes[0].set_title("the emotion model on a scripted run of the real task", fontsize=10, pad=22)
     axes[2].set_xlabel("simulated time (s)")
     fig.tight_layout()
     out.parent.mkdir(parents=True, exist_ok=True)
