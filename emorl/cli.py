@@ -115,7 +115,13 @@ def sweep_command(spec: Any) -> None:
 
 def report_command(options: ReportOptions) -> None:
     from emorl.experiments import folders
-    from emorl.experiments.report import ReportConfig, gather_parts, report, write_data
+    from emorl.experiments.report import (
+        ReportConfig,
+        gather_parts,
+        is_data_file,
+        report,
+        write_data,
+    )
 
     sources = list(dict.fromkeys(options.sweep))
     if not sources:
@@ -131,6 +137,10 @@ def report_command(options: ReportOptions) -> None:
             raise ValueError(f"--data {options.data}: {sources[0]} is already a data file")
         if options.data.exists() and not options.data.is_file():
             raise ValueError(f"--data {options.data}: exists and is not a file; name a file")
+        if options.data.exists() and not is_data_file(options.data):
+            raise ValueError(
+                f"--data {options.data}: exists and is not a report data file; name a new file"
+            )
         if options.data.resolve() in {s.resolve() for s in sources}:
             raise ValueError(f"--data {options.data}: is one of the parts; name a new file")
         evidence = gather_parts(sources, ReportConfig())

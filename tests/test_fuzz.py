@@ -102,6 +102,9 @@ def world(tmp_path_factory) -> Path:
     corrupt_run("truncated-rollout", folders.ROLLOUT_FILE, rollout[: len(rollout) // 2])
     corrupt_run("missing-rollout", folders.ROLLOUT_FILE, None)
     corrupt_run("bad-config", folders.CONFIG_FILE, b"{")
+    config = json.loads((root / "run" / folders.CONFIG_FILE).read_text())
+    edited = json.dumps({**config, "task": {}}).encode()
+    corrupt_run("edited-config", folders.CONFIG_FILE, edited)
     corrupt_run("bad-model", folders.MODEL_FILE, b"garbage")
     corrupt_run("bad-status", folders.STATUS_FILE, b'{"state": 5}')
     corrupt_run("unreadable-status", folders.STATUS_FILE, b"\x00\xff")
@@ -124,8 +127,8 @@ def world(tmp_path_factory) -> Path:
 def folder_cases() -> list[tuple[str, list[str], str]]:
     """(command, argv, a word the error must contain) over corrupted and foreign folders."""
     cases = []
-    for name in ("truncated-rollout", "missing-rollout", "bad-config", "bad-model",
-                 "bad-status", "unreadable-status", "mine"):  # fmt: skip
+    for name in ("truncated-rollout", "missing-rollout", "bad-config", "edited-config",
+                 "bad-model", "bad-status", "unreadable-status", "mine"):  # fmt: skip
         cases.append(("view", [name, "--export", f"{name}.html"], name))
         if name != "bad-model":  # figures need no model
             cases.append(("figures", [name], name))
@@ -144,6 +147,10 @@ def folder_cases() -> list[tuple[str, list[str], str]]:
         ("sweep", ["--out", "run", "--grid", "duration=1"], "run"),
         ("sweep", ["--out", "mine", "--grid", "duration=1"], "mine"),
         ("sweep", ["--out", "sweep", "--grid", "duration=1,2"], "sweep"),
+        ("report", ["sweep", "--data", "sweep/sweep.json"], "sweep.json"),
+        ("report", ["sweep", "--data", "mine/notes.txt"], "notes.txt"),
+        ("report", ["sweep", "--out", "mine/notes.txt"], "notes.txt"),
+        ("sweep", ["--out", "mine/notes.txt", "--grid", "duration=1"], "notes.txt"),
         ("fidelity", ["--out", "notes.html"], "notes.html"),
         ("fidelity", ["--model", "mine/notes.txt", "--out", NEVER], "notes.txt"),
         ("run", ["--out", NEVER, "--task.model", "mine/notes.txt", *QUICK], "notes.txt"),

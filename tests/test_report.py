@@ -295,6 +295,53 @@ def test_a_file_that_is_not_report_data_gets_one_line(tmp_path):
     assert json.loads(mine.read_text()) == {"trials": [1, 2]}
 
 
+def test_data_never_replaces_a_file_that_is_not_report_data(tmp_path):
+    from emorl.cli import main
+
+    root = known_sweep(tmp_path, {"emotion": [1.0, 2.0], "random": [8.0, 9.0]})
+    mine = tmp_path / "notes.txt"
+    mine.write_text("mine")
+    for target in (root / "sweep.json", mine):
+        before = target.read_bytes()
+        with pytest.raises(SystemExit) as stop:
+            main(["report", str(root), "--data", str(target)])
+        assert str(stop.value.code).endswith(
+            "exists and is not a report data file; name a new file"
+        )
+        assert target.read_bytes() == before
+    data = tmp_path / "data.json"
+    main(["report", str(root), "--data", str(data), "--out", str(tmp_path / "a")])
+    main(["report", str(root), "--data", str(data), "--out", str(tmp_path / "b")])  # replaced
+    with pytest.raises(SystemExit) as stop:
+        main(["report", str(root), "--out", str(mine)])
+    assert str(stop.value.code).endswith("exists and is not a folder; pick another --out")
+
+
+@pytest.mark.parametrize(
+    "edit, message",
+    [
+        (lambda d: d["trials"]["random"].update(zero=d["trials"]["random"].pop("0")),
+         "has the seed 'zero', not a whole number"),
+        (lambda d: d.update(failed="x"), "its 'failed' is not a list of trials"),
+        (lambda d: d.update(failed=[{"condition": "random"}]), "its 'failed' is not a list"),
+    ],
+)  # fmt: skip
+def test_a_hand_edited_data_file_gets_one_line(tmp_path, edit, message):
+    from emorl.cli import main
+
+    root = known_sweep(tmp_path, {"emotion": [1.0, 2.0], "random": [8.0, 9.0]})
+    data = tmp_path / "data.json"
+    main(["report", str(root), "--data", str(data), "--out", str(tmp_path / "a")])
+    stored = json.loads(data.read_text())
+    edit(stored)
+    data.write_text(json.dumps(stored))
+    with pytest.raises(SystemExit) as stop:
+        main(["report", str(data), "--out", str(tmp_path / "b")])
+    text = str(stop.value.code)
+    assert message in text and "\n" not in text, text
+    assert not (tmp_path / "b").exists()
+
+
 def test_merged_parts_keep_claim_6_counts_in_seed_order_and_refuse_unnamed_ones(tmp_path):
     from emorl.experiments.report import Evidence, gather_parts, write_data
 

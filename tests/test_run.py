@@ -149,6 +149,16 @@ def test_a_killed_run_leaves_a_readable_rollout_and_says_it_did_not_finish(tmp_p
         (["--duration", "1e-9"], "shorter than one control step (0.02 s)"),
         (["--task.spawn-rays", "0"], "--task.spawn-rays 0: need at least 1 direction"),
         (["--task.model", "missing.xml"], "missing.xml: file not found"),
+        (["--task.model", "."], ".: is a folder"),
+        (["--task.eating-threshold", "2"], "a light level, in [0, 1]"),
+        (["--mind.controller.actions", '[[1, "x"]]'], "each action is a (left, right) pair"),
+        (["--mind.controller.actions", "[[1, 2, 3]]"], "each action is a (left, right) pair"),
+        (["--mind.controller.actions", "[[NaN, 1]]"], "each action is a (left, right) pair"),
+        (["--mind.controller.actions", "[[2, 1]]"], "fractions of full speed in [-1, 1]"),
+        (
+            ["--mind.controller.min-duration", "10", "--mind.controller.max-duration", "1"],
+            "must fit in its longest",
+        ),
     ],
 )
 def test_bad_options_get_one_line_errors(tmp_path, args, message):

@@ -116,6 +116,13 @@ def test_a_failing_trial_is_recorded_and_the_sweep_goes_on(tmp_path):
         (["--grid", "duration=5", "--seeds", "2", "--record-seeds", "2"], "seed 2 is not one of"),
         (["--grid", "duration=5", "--first-seed", "3", "--record-seeds", "0"], "seeds 3 .. 12"),
         (["--grid", "duration=5", "--first-seed", "-1"], "--first-seed -1: must be an integer"),
+        (
+            ["--preset", "paper", "--grid", "duration=1"],
+            "--preset paper and --grid are alternatives",
+        ),
+        (["--grid", "duration=1,,2"], "has an empty value"),
+        (["--grid", "duration=5", "--ray-local"], "--ray-local is for --backend ray"),
+        (["--grid", "duration=5", "--ray-address", "auto"], "--ray-address is for --backend ray"),
     ],
 )
 def test_bad_sweep_specs_get_one_line_errors_before_any_trial(tmp_path, args, message):
@@ -412,3 +419,25 @@ def test_a_sweep_stopped_on_one_machine_is_continued_on_another_from_its_data(tm
     with pytest.raises(SystemExit) as stop:
         main(["sweep", "--out", str(tmp_path / "x"), "--grid", "duration=5", "--done", "nope.json"])
     assert "--done nope.json: no such file" in str(stop.value.code)
+
+
+def test_an_out_that_is_a_file_or_done_data_of_other_settings_is_refused(tmp_path):
+    from emorl.cli import main
+
+    mine = tmp_path / "notes.txt"
+    mine.write_text("mine")
+    with pytest.raises(SystemExit) as stop:
+        main(["sweep", "--out", str(mine), "--grid", "duration=1", "--seeds", "1"])
+    assert str(stop.value.code).endswith("exists and is not a folder; pick another --out")
+    assert mine.read_text() == "mine"
+
+    root = sweep(tiny(tmp_path, "done", backend="serial", seeds=1))
+    data = tmp_path / "done.json"
+    main(["report", str(root), "--data", str(data), "--out", str(tmp_path / "report")])
+    other = tmp_path / "other"
+    with pytest.raises(SystemExit) as stop:
+        main(["sweep", "--out", str(other), "--grid", "mind.controller.selection=learned,random",
+              "--set", "duration=1", "--seeds", "1", "--done", str(data)])  # fmt: skip
+    text = str(stop.value.code)
+    assert "ran 6 s, this sweep's trials run 1 s" in text and "\n" not in text, text
+    assert not other.exists()

@@ -904,6 +904,11 @@ def test_a_video_clip_renders_the_replay_from_and_to_a_time(run_folder: Path, tm
         (["--video", str(tmp_path / "clip.avi")], "name an .mp4 file"),
         (["--video", str(tmp_path / "b.mp4"), "--video-from", "5", "--video-to", "1"],
          "give simulated seconds after --video-from"),
+        (["--video", str(tmp_path / "b.mp4"), "--video-to", "1e6"], "the run ends at"),
+        (["--video", str(tmp_path / "b.mp4"), "--export", str(tmp_path / "b.html")],
+         "--export and --video are alternatives"),
+        (["--video-from", "1"], "bound a --video clip: give --video too"),
+        (["--export", str(tmp_path)], "is a folder; --export names the HTML file"),
     ):  # fmt: skip
         bad = subprocess.run(
             [sys.executable, "-m", "emorl.cli", "view", str(run_folder), *args],
@@ -911,6 +916,7 @@ def test_a_video_clip_renders_the_replay_from_and_to_a_time(run_folder: Path, tm
         )  # fmt: skip
         assert bad.returncode == 1 and len(bad.stderr.strip().splitlines()) == 1, bad.stderr
         assert message in bad.stderr
+    assert not (tmp_path / "b.mp4").exists() and not (tmp_path / "b.html").exists()
 
 
 def test_plots_and_trail_are_sent_only_when_they_change(app: View):

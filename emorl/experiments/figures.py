@@ -14,6 +14,7 @@ import numpy as np  # noqa: E402
 import pyarrow as pa  # noqa: E402
 
 from emorl.experiments import folders, records  # noqa: E402
+from emorl.experiments.records import config_number  # noqa: E402
 from emorl.mind.emotions import EMOTIONS, MOODS  # noqa: E402
 
 COLOURS = {
@@ -59,9 +60,13 @@ def render(folder: Path, rows: int) -> list[Path]:
     """
     folder = Path(folder)
     summary = records.read_json(folder / folders.SUMMARY_FILE)
-    config = records.read_json(folder / folders.CONFIG_FILE)
+    path = folder / folders.CONFIG_FILE
+    config = records.read_json(path)
     recorded = config.get("record", True) and rows > 0
-    table = records.read_columns(folder, TRACES) if recorded else None  # checked first
+    if recorded:  # checked before anything is drawn
+        config_number(config, "task.control_timestep", path)
+        config_number(config, "mind.emotions.selection_threshold", path, positive=False)
+    table = records.read_columns(folder, TRACES) if recorded else None
     out = folder / folders.FIGURES_DIR
     out.mkdir(parents=True, exist_ok=True)
     paths = []
@@ -88,7 +93,7 @@ read, so a long rollout's figures need little memory."""
 
 
 def _traces(table: pa.Table, config: dict, out: Path) -> list[Path]:
-    every = max(1, round(SAMPLE_PERIOD / float(config["task"]["control_timestep"])))
+    every = max(1, round(SAMPLE_PERIOD / config["task"]["control_timestep"]))
     keep = np.arange(0, table.num_rows, every)
     column = lambda name: table.column(name).to_numpy()[keep]  # noqa: E731
     minutes = column("time") / 60.0

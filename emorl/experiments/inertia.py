@@ -52,12 +52,13 @@ def changes_per_hour(dominant: np.ndarray, dt: float) -> tuple[float, float]:
     return total / hours, direct / hours
 
 
-def trace_inertia(folder: Path, fraction: float = 0.5) -> dict[str, float]:
-    """Claim 6's four numbers for one recorded run, over its last `fraction`."""
+def trace_inertia(folder: Path, fraction: float) -> dict[str, float]:
+    """Claim 6's four numbers for one recorded run, over its last `fraction` (the report's
+    `ReportConfig.settled_fraction`)."""
     return traces_inertia([folder], fraction)[0]
 
 
-def traces_inertia(run_folders: list[Path], fraction: float = 0.5) -> list[dict[str, float]]:
+def traces_inertia(run_folders: list[Path], fraction: float) -> list[dict[str, float]]:
     """Claim 6's four numbers for each recorded run, over its last `fraction`; runs of one
     length and control step are replayed together."""
     names = [f"sensation_{s}" for s in SENSATIONS]

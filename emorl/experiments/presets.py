@@ -41,12 +41,19 @@ LEARNING_DURATION = 1800.0
 """Simulated seconds per trial of the learning preset: the learner's lead over random
 selection shows after the first tank of energy, which lasts about 15 minutes."""
 
+TIMED_DISCOUNT: dict[str, Any] = {
+    "mind.learner.discount_seconds": 10.0,
+    "mind.learner.initial_value": 10.0,
+}
+"""The timed-discount learner, the second learner every claim is judged under: the paper's
+discount of 0.9 per 10 simulated seconds instead of per decision, and every behaviour's
+value starting at the largest return, 1 / (1 - 0.9) = 10 (`LearnerConfig.initial_value`
+says why). Both numbers follow `LearnerConfig.discount`'s default; set them again if it
+changes."""
+
 LEARNING: dict[str, dict[str, Any]] = {
     "emotion": PAPER["emotion"],
-    "timed-discount": {
-        "mind.learner.discount_seconds": 10.0,
-        "mind.learner.initial_value": 10.0,
-    },
+    "timed-discount": TIMED_DISCOUNT,
     "random": PAPER["random"],
 }
 """SPEC 6, claim 1, with two learners against random selection. 'emotion' is the default
@@ -64,7 +71,7 @@ PILOT_CURVE_WINDOW = 600.0
 
 PILOT: dict[str, dict[str, Any]] = {
     "emotion": PAPER["emotion"],
-    "timed-discount": LEARNING["timed-discount"],
+    "timed-discount": TIMED_DISCOUNT,
     "actions": PAPER["actions"],
     "random": PAPER["random"],
     "arbiter": PAPER["arbiter"],
@@ -80,7 +87,7 @@ CLAIMS_CURVE_WINDOW = 300.0
 """Learning-curve window of the claims preset: 24 points per trial."""
 LEARNERS: dict[str, dict[str, Any]] = {
     "paper": PAPER["emotion"],
-    "timed": LEARNING["timed-discount"],
+    "timed": TIMED_DISCOUNT,
 }
 """The two learners every claim is judged under: the paper's QCON (0.9 per decision) and
 the timed-discount learner (0.9 per 10 s, values starting high)."""

@@ -44,6 +44,7 @@ from emorl.experiments.folders import (
 from emorl.experiments.process import writer, writer_alive
 from emorl.mind.emotions import EMOTIONS, MOODS
 from emorl.mind.sensations import SENSATIONS
+from emorl.world.khepera import N_IR
 
 PART_PATTERN = re.compile(folders.PART_PATTERN)
 
@@ -162,8 +163,9 @@ def write_json(path: Path, obj: Any) -> None:
     _atomic_write(Path(path), _write_bytes(json_bytes(obj, Path(path))))
 
 
-def read_json(path: Path) -> dict[str, Any]:
-    """Read a JSON object written by `write_json`."""
+def read_json(path: Path, fix: str = "restore or delete it") -> dict[str, Any]:
+    """Read a JSON object written by `write_json`; `fix` ends the error of a file that is
+    not one."""
     path = Path(path)
     try:
         text = path.read_text(encoding="utf-8")
@@ -174,14 +176,27 @@ def read_json(path: Path) -> dict[str, Any]:
     try:
         value = json.loads(text)
     except json.JSONDecodeError as error:
-        raise RunFolderError(
-            f"{path} is not valid JSON ({_one_line(error)}); restore or delete it"
-        ) from error
+        raise RunFolderError(f"{path} is not valid JSON ({_one_line(error)}); {fix}") from error
     if not isinstance(value, dict):
         raise RunFolderError(
-            f"{path} holds a JSON {type(value).__name__}, expected an object; restore or delete it"
+            f"{path} holds a JSON {type(value).__name__}, expected an object; {fix}"
         )
     return value
+
+
+def config_number(config: dict[str, Any], dotted: str, path: Path, positive: bool = True) -> float:
+    """A number a run's config.json holds at `dotted` ('task.control_timestep'), or one
+    line naming the file and the field if an edit broke it."""
+    value: Any = config
+    for key in dotted.split("."):
+        value = value.get(key) if isinstance(value, dict) else None
+    number = isinstance(value, int | float) and not isinstance(value, bool)
+    if not number or not math.isfinite(value) or (positive and not value > 0):
+        kind = "a positive number" if positive else "a number"
+        raise RunFolderError(
+            f"{path}: {dotted} is {value!r}, not {kind}; restore the file or re-run"
+        )
+    return float(value)
 
 
 # --------------------------------------------------------------------------- status
@@ -368,7 +383,7 @@ def _numbered(n: int) -> tuple[str, ...]:
     return tuple(str(i) for i in range(n))
 
 
-def rollout_schema(choices: Sequence[str], n_lamps: int, n_sensors: int = 8) -> list[Column]:
+def rollout_schema(choices: Sequence[str], n_lamps: int, n_sensors: int = N_IR) -> list[Column]:
     """The columns of a rollout, in order: one row per control step of one run."""
     f, sensed = "float64", _numbered(n_sensors)
     return [

@@ -37,6 +37,9 @@ from emorl.experiments.results import METRICS, load_results, summary_problem, tr
 from emorl.experiments.summary import HOUR
 from emorl.mind.emotions import MOODS
 
+CI = f"{round(stats.CONFIDENCE * 100)} %"
+"""The confidence level of every interval in the report, as its labels print it."""
+
 
 @dataclasses.dataclass(frozen=True)
 class ReportConfig:
@@ -266,7 +269,7 @@ def correct_family(rows: list[dict[str, Any]], alpha: float) -> None:
 TRACE_CONDITIONS = ("emotion", *LEARNERS)
 """The learner conditions whose recorded trials claim 6 is replayed on."""
 TRACE_COLUMNS = ("condition", "n", "metric", "with", "without", "p", "verdict")
-TRACE_HEADERS = ("learner", "trials", "per simulated hour", "with hormones: mean [95 % CI]",
+TRACE_HEADERS = ("learner", "trials", "per simulated hour", f"with hormones: mean [{CI} CI]",
                  "without", "p (Wilcoxon, paired, with < without)", "verdict")  # fmt: skip
 
 
@@ -298,9 +301,9 @@ def trace_claim(traces: dict[str, list[dict[str, float]]], cfg: ReportConfig) ->
 
 COLUMNS = ("claim", "compared", "metric", "a", "b", "difference", "test", "p", "holm",
            "permutation", "rate", "verdict")  # fmt: skip
-HEADERS = ("claim", "conditions (a vs b)", "metric", "a: mean [95 % CI]", "b: mean [95 % CI]",
-           "a - b [95 % CI]", "test", "p", "p (Holm)", "p (permutation)",
-           "deaths rate ratio a/b [95 % CI], Poisson p", "verdict")  # fmt: skip
+HEADERS = ("claim", "conditions (a vs b)", "metric", f"a: mean [{CI} CI]", f"b: mean [{CI} CI]",
+           f"a - b [{CI} CI]", "test", "p", "p (Holm)", "p (permutation)",
+           f"deaths rate ratio a/b [{CI} CI], Poisson p", "verdict")  # fmt: skip
 
 
 def _md_table(rows: list[dict[str, str]], columns, headers) -> list[str]:
@@ -380,7 +383,7 @@ def learning_curves(data, out: Path) -> Path:
                 ax.set_ylabel(METRICS[metric], fontsize=8)
             if row == len(CURVE_METRICS) - 1:
                 ax.set_xlabel("simulated time (h)")
-    fig.suptitle("Learning curves (mean and 95 % CI over seeds, per curve window)")
+    fig.suptitle(f"Learning curves (mean and {CI} CI over seeds, per curve window)")
     return save(fig, out / "learning_curves.png")
 
 
@@ -421,7 +424,7 @@ def forest(judged: list[tuple[Claim, dict[str, Any]]], data, cfg: ReportConfig, 
                for v, c in VERDICT_COLOURS.items()]  # fmt: skip
     handles.append(plt.Line2D([], [], ls="--", color="0.3", label="margin"))
     axes[0][-1].legend(handles=handles, fontsize=7, loc="lower right")
-    fig.suptitle("Each claim's effect: difference of means with its 95 % interval")
+    fig.suptitle(f"Each claim's effect: difference of means with its {CI} interval")
     return save(fig, out / "forest.png")
 
 
@@ -481,7 +484,7 @@ def sensitivity_figure(data: dict[str, Any], out: Path) -> Path:
             ax = axes[row][col]
             if "random" in data and len(data["random"].get(metric, [])) > 1:
                 ci = stats.mean_ci(data["random"][metric])
-                ax.axhspan(ci.low, ci.high, color="0.85", label="random (95 % CI)")
+                ax.axhspan(ci.low, ci.high, color="0.85", label=f"random ({CI} CI)")
             for learner in LEARNERS:
                 points = [(v, data[c][metric]) for v in values
                           if (c := knob_condition(learner, name, v)) in data
@@ -497,7 +500,7 @@ def sensitivity_figure(data: dict[str, Any], out: Path) -> Path:
             ax.set_ylabel(METRICS[metric])
             if row == 0 and col == 0:
                 ax.legend(fontsize=7)
-    fig.suptitle("Claim 1 against the reward and survival knobs (mean, 95 % CI over seeds)")
+    fig.suptitle(f"Claim 1 against the reward and survival knobs (mean, {CI} CI over seeds)")
     return save(fig, out / "sensitivity.png")
 
 
@@ -522,6 +525,8 @@ def sweep_claims(source: Path, cfg: ReportConfig = ReportConfig()):
 
 DATA_FORMAT = 1
 """Version of the report's data file (`write_data`)."""
+DATA_FIX = "give a sweep folder, or a file written by emorl report --data"
+"""How a report input that is not a data file is put right."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -637,14 +642,39 @@ def write_data(evidence: Evidence, path: Path, command: str, cfg: ReportConfig) 
     return path
 
 
+def _data_seed(path: Path, condition: str, seed: str) -> int:
+    """A data file's seed key as an int, or one line naming the file and the key."""
+    try:
+        return int(seed)
+    except ValueError:
+        raise records.RunFolderError(
+            f"{path}: condition {condition!r} has the seed {seed!r}, not a whole number;"
+            " restore the file or write it again with emorl report --data"
+        ) from None
+
+
+def _is_failure(item: Any) -> bool:
+    return (isinstance(item, dict) and isinstance(item.get("condition"), str)
+            and isinstance(item.get("seed"), int) and not isinstance(item.get("seed"), bool)
+            and isinstance(item.get("error"), str))  # fmt: skip
+
+
+def is_data_file(path: Path) -> bool:
+    """Whether `path` is a file that `write_data` wrote (so that --data may replace it)."""
+    try:
+        data = records.read_json(path)
+    except records.RunFolderError:
+        return False
+    return isinstance(data, dict) and data.get("format") == DATA_FORMAT and "trials" in data
+
+
 def read_data(path: Path, cfg: ReportConfig) -> Evidence:
     """The evidence a data file holds, checked (one line naming the file if it is not one)."""
-    data = records.read_json(path)
+    data = records.read_json(path, fix=DATA_FIX)
     trials = data.get("trials") if isinstance(data, dict) else None
     if not isinstance(trials, dict) or not all(isinstance(v, dict) for v in trials.values()):
         raise records.RunFolderError(
-            f"{path}: not a report data file (no trials by condition and seed); give a sweep"
-            " folder, or a file written by emorl report --data"
+            f"{path}: not a report data file (no trials by condition and seed); {DATA_FIX}"
         )
     fraction = data.get("settled_fraction", cfg.settled_fraction)
     if data.get("traces") and fraction != cfg.settled_fraction:
@@ -656,10 +686,16 @@ def read_data(path: Path, cfg: ReportConfig) -> Evidence:
     for condition, seeds in trials.items():
         for seed, summary in seeds.items():
             problem = summary_problem(summary)
-            item = {"condition": condition, "seed": int(seed)}
+            item = {"condition": condition, "seed": _data_seed(path, condition, seed)}
             items.append({**item, "summary": summary} if problem is None
                          else {**item, "error": f"broken trial: {problem}"})  # fmt: skip
-    items += [dict(f) for f in data.get("failed", [])]
+    failed = data.get("failed", [])
+    if not isinstance(failed, list) or not all(_is_failure(f) for f in failed):
+        raise records.RunFolderError(
+            f"{path}: its 'failed' is not a list of trials (condition, seed, error); restore"
+            " the file or write it again with emorl report --data"
+        )
+    items += [dict(f) for f in failed]
     kernels = tuple(data.get("numeric_kernels", ()))
     name = str(data.get("name", path.stem))
     return Evidence(name, items, dict(data.get("traces", {})), kernels)
@@ -685,6 +721,8 @@ def report(
     sources = [Path(source)] if isinstance(source, str | Path) else [Path(s) for s in source]
     first = sources[0]
     out = Path(out) if out else (first.parent if first.is_file() else first)
+    if out.exists() and not out.is_dir():
+        raise records.RunFolderError(f"{out} exists and is not a folder; pick another --out")
     evidence = gather_parts(sources, cfg)
     data, failed = collect(evidence.trials, cfg)
     judged = judge_claims(data, failed, cfg)
@@ -705,7 +743,7 @@ def report(
 
     md = ["# emorl: does the sweep reproduce the paper's claims?", ""]
     md += [f"Sweep: `{evidence.name}`. Metrics over the last "
-           f"{cfg.settled_fraction:.0%} of each run, mean and 95 % t-interval over seeds. "
+           f"{cfg.settled_fraction:.0%} of each run, mean and {CI} t-interval over seeds. "
            f"Tests: Welch t-tests (one-sided in the claimed direction), TOST for "
            f"'no difference' and non-inferiority for 'at least as good', at margins of "
            f"{cfg.eaten_margin:g} energy eaten/h, {cfg.hungry_margin:g} of the time hungry "

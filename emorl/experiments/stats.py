@@ -29,6 +29,8 @@ CONFIDENCE = 0.95
 
 PERMUTATIONS = 100_000
 """Resamples of a permutation test where the exact test would enumerate more arrangements."""
+PERMUTATION_SEED = 0
+"""Seed of those resamples, fixed so that a report rebuilds from its data byte for byte."""
 
 Sample = Sequence[float] | np.ndarray
 """Per-trial values of one metric in one condition, one value per seed."""
@@ -212,7 +214,8 @@ def _permutation_p(a: np.ndarray, b: np.ndarray, shift: float, alternative: str)
     gives the p those trials can support (1/6 for two against two, one-sided)."""
     result = sps.permutation_test(
         (a - shift, b), _mean_difference, permutation_type="independent", vectorized=True,
-        alternative=alternative, n_resamples=PERMUTATIONS, rng=np.random.default_rng(0),
+        alternative=alternative, n_resamples=PERMUTATIONS,
+        rng=np.random.default_rng(PERMUTATION_SEED),
     )  # fmt: skip
     return float(result.pvalue)
 

@@ -127,6 +127,9 @@ class SweepConfig:
             )
         if self.threads < 1:
             raise ValueError(f"threads = {self.threads}: need at least 1 physics thread")
+        if self.backend != "ray" and (self.ray_address or self.ray_local):
+            option = "--ray-address" if self.ray_address else "--ray-local"
+            raise ValueError(f"{option} is for --backend ray; add it, or leave {option} out")
         if self.backend == "ray" and not self.ray_address and not self.ray_local:
             raise ValueError(
                 "--backend ray without --ray-address would start a local Ray, which listens on"
@@ -233,6 +236,11 @@ def _typed(path: str, text: str, item: str) -> Any:
 def conditions(spec: SweepConfig) -> dict[str, dict[str, Any]]:
     """Condition name -> the config fields it sets, from the preset or the grid."""
     if spec.preset:
+        if spec.grid:
+            raise ValueError(
+                f"--preset {spec.preset} and --grid are alternatives: give one (--set changes"
+                " a preset's trials)"
+            )
         if spec.preset not in PRESETS:
             raise ValueError(f"unknown preset {spec.preset!r}; choose one of {', '.join(PRESETS)}")
         return {name: dict(changes) for name, changes in PRESETS[spec.preset].items()}
@@ -242,9 +250,9 @@ def conditions(spec: SweepConfig) -> dict[str, dict[str, Any]]:
     items = [(item, *_parse_item(item, "grid item")) for item in spec.grid]
     _once([path for _, path, _ in items], "--grid")
     for item, path, values in items:
-        options = [v for v in values.split(",") if v]
-        if not options:
-            raise ValueError(f"grid item {item!r} has no values")
+        options = values.split(",")
+        if not all(options):
+            raise ValueError(f"grid item {item!r} has an empty value; separate values by one comma")
         axes.append([(path, _typed(path, v, f"{path}={v}"), v) for v in options])
     out = {}
     for combo in itertools.product(*axes):
@@ -389,6 +397,8 @@ def _protect(root: Path, spec: SweepConfig, grid: dict[str, dict[str, Any]]) -> 
     """Refuse to sweep into a folder that is not this sweep's: a run folder, another
     folder with contents, or a sweep of other conditions or settings (whose finished trials
     it would replace), unless `overwrite`."""
+    if root.exists() and not root.is_dir():
+        raise ValueError(f"{root} exists and is not a folder; pick another --out")
     if not root.is_dir() or not any(root.iterdir()):
         return
     if (root / folders.STATUS_FILE).exists():
@@ -433,10 +443,13 @@ def finished_result(trial: Trial) -> dict[str, Any] | None:
             "summary": summary}  # fmt: skip
 
 
-def finished_elsewhere(data_files: tuple[str, ...]) -> set[tuple[str, int]]:
-    """The (condition, seed) of every finished trial in report data files (`--done`)."""
+def finished_elsewhere(data_files: tuple[str, ...], trials: list[Trial]) -> set[tuple[str, int]]:
+    """The (condition, seed) of every finished trial in report data files (`--done`),
+    refusing a file whose trials ran for another length than this sweep's (a data file
+    keeps each trial's summary, not its config, so the length is what can be checked)."""
     from emorl.experiments.report import ReportConfig, read_data
 
+    planned = {(t.condition, t.seed): t.config for t in trials}
     held = set()
     for name in data_files:
         path = Path(name)
@@ -444,8 +457,18 @@ def finished_elsewhere(data_files: tuple[str, ...]) -> set[tuple[str, int]]:
             raise ValueError(f"--done {name}: no such file; give a file written by emorl"
                              " report --data")  # fmt: skip
         for item in read_data(path, ReportConfig()).trials:
-            if "summary" in item:
-                held.add((item["condition"], int(item["seed"])))
+            if "summary" not in item:
+                continue
+            key = (item["condition"], int(item["seed"]))
+            config = planned.get(key)
+            ran = item["summary"].get("simulated_seconds")
+            if (config is not None and isinstance(ran, int | float)
+                    and abs(ran - config.length) > config.task.control_timestep):  # fmt: skip
+                raise ValueError(
+                    f"--done {name}: {key[0]} seed {key[1]} ran {ran:g} s, this sweep's trials"
+                    f" run {config.length:g} s; give the data of this sweep's settings"
+                )
+            held.add(key)
     return held
 
 
@@ -575,7 +598,7 @@ def sweep(spec: SweepConfig) -> Path:
 
     trials = plan(spec)
     if spec.done:
-        held = finished_elsewhere(spec.done)
+        held = finished_elsewhere(spec.done, trials)
         trials = [t for t in trials if (t.condition, t.seed) not in held]
     root = Path(spec.out)
     grid = conditions(spec)

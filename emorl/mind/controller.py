@@ -131,8 +131,25 @@ class ControllerConfig:
                 )
         if not np.isfinite(self.death_reward):
             raise ValueError(f"controller.death_reward = {self.death_reward!r}: must be finite")
+        if self.min_duration > self.max_duration:
+            raise ValueError(
+                f"controller.min_duration = {self.min_duration!r} exceeds controller.max_duration"
+                f" = {self.max_duration!r}: a behaviour's shortest run must fit in its longest"
+            )
         if not self.actions:
             raise ValueError("controller.actions is empty: give at least one (left, right) pair")
+        for action in self.actions:
+            if not _is_wheel_pair(action):
+                raise ValueError(
+                    f"controller.actions has {action!r}: each action is a (left, right) pair"
+                    " of fractions of full speed in [-1, 1], e.g. '[[1, 1], [-0.5, 0.5]]'"
+                )
+
+
+def _is_wheel_pair(action: Any) -> bool:
+    return (isinstance(action, tuple | list) and len(action) == 2
+            and all(isinstance(v, int | float) and not isinstance(v, bool)
+                    and math.isfinite(v) and -1.0 <= v <= 1.0 for v in action))  # fmt: skip
 
 
 @dataclasses.dataclass(frozen=True)

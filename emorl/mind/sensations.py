@@ -25,7 +25,7 @@ from typing import Any
 import numpy as np
 
 from emorl.arrays import NUMPY, Array, move, namespace, per_robot, shared
-from emorl.world.sensing import light_level
+from emorl.world.sensing import light_level, motor_usage
 
 SENSATIONS: tuple[str, ...] = (
     "hunger",
@@ -218,8 +218,7 @@ class Sensations:
             xp.maximum(self.restlessness - self.restless_down, 0.0),
         )
 
-        speed = xp.sum(xp.abs(obs["wheel_commands"]), axis=-1)
-        usage = xp.minimum(0.5 * speed / self.full_speed, 1.0)
+        usage = xp.minimum(motor_usage(obs["wheel_commands"], self.full_speed), 1.0)
         self.temperature = self.temperature + self.temperature_alpha * (usage - self.temperature)
 
         brightest = xp.min(obs["light"], axis=-1)

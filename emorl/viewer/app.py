@@ -843,12 +843,12 @@ def export_html(
     out = Path(out)
     if not out.parent.is_dir():
         raise RunFolderError(f"{out.parent} does not exist; create it or pick another --export")
+    if out.is_dir():
+        raise RunFolderError(f"{out} is a folder; --export names the HTML file to write")
     if out.exists() and not overwrite:
         raise RunFolderError(
             f"{out} exists; pass --overwrite to replace it, or pick another --export"
         )
-    if out.is_dir():
-        raise RunFolderError(f"{out} is a folder; --export names the HTML file to write")
     target = open_target(Path(path))
     trial, replay = first_replay(target)
     check_model(replay)

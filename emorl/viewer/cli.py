@@ -64,6 +64,11 @@ class ViewOptions:
             raise ValueError(
                 f"video_to = {self.video_to}: give simulated seconds after --video-from"
             )
+        if self.export is not None and self.video is not None:
+            raise ValueError("--export and --video are alternatives: give one per command")
+        clip = self.video_from != 0.0 or self.video_to is not None
+        if clip and self.video is None:
+            raise ValueError("--video-from and --video-to bound a --video clip: give --video too")
         if not self.export_fps > 0:
             raise ValueError(f"export_fps = {self.export_fps}: must be > 0 frames per second")
         if self.export_max_frames < 2:

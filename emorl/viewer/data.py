@@ -97,16 +97,6 @@ def _events(columns: dict[str, np.ndarray], dominant: np.ndarray) -> dict[str, n
     }
 
 
-def _task_number(config: dict[str, Any], name: str, path: Path) -> float:
-    task = config.get("task")
-    value = task.get(name) if isinstance(task, dict) else None
-    if isinstance(value, bool) or not isinstance(value, int | float) or not value > 0:
-        raise RunFolderError(
-            f"{path}: task.{name} is {value!r}, not a positive number; restore the file or re-run"
-        )
-    return float(value)
-
-
 def load_model(folder: Path) -> tuple[mujoco.MjModel, str]:
     """Compile the run's own MJCF; a missing or malformed file is a one-line error."""
     path = Path(folder) / MODEL_FILE
@@ -132,7 +122,7 @@ def load_replay(folder: Path, model: tuple[mujoco.MjModel, str] | None = None) -
     status = records.read_status(folder)
     config = records.read_json(folder / folders.CONFIG_FILE)
     for name in TASK_NUMBERS:
-        _task_number(config, name, folder / folders.CONFIG_FILE)
+        records.config_number(config, f"task.{name}", folder / folders.CONFIG_FILE)
     mj_model, xml = model if model is not None else load_model(folder)
     table = records.load_rollout(folder)
     where = folder / (

@@ -102,6 +102,11 @@ def _render(path: Path, out: Path, start: float, stop: float | None, style: Vide
     stop = end if stop is None else stop
     if start > end:
         raise RunFolderError(f"--video-from {start}: the run ends at {end:g} s")
+    if stop > end:
+        raise RunFolderError(
+            f"--video-to {stop}: the run ends at {end:g} s; give a time up to it, or leave"
+            " --video-to out for the end"
+        )
     model = replay.model
     data = mujoco.MjData(model)
     body = free_body(model)

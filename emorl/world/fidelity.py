@@ -1190,6 +1190,8 @@ def main(options: FidelityOptions) -> int:
     out = Path(options.out)
     if out.exists() and not out.is_dir():
         raise ValueError(f"--out {out}: exists and is not a folder; name a folder for the figures")
+    if options.seed < 0:
+        raise ValueError(f"--seed {options.seed}: must be an integer >= 0")
 
     rig = Rig(TaskConfig(model=options.model), seed=options.seed, physics=options.physics)
     results = run(rig=rig)

@@ -384,10 +384,16 @@ def _check_text(path: Path, source: Path) -> None:
             _check_text(included, source)
 
 
-def compile_arena(path: Path) -> tuple[mj.MjModel, str]:
-    """The instrumented model of an arena file and its flattened MJCF."""
+def _require_file(path: Path) -> None:
+    if path.is_dir():
+        raise ModelError(f"{path}: is a folder (pass the path of an arena MJCF file)")
     if not path.is_file():
         raise ModelError(f"{path}: file not found (pass the path of an arena MJCF file)")
+
+
+def compile_arena(path: Path) -> tuple[mj.MjModel, str]:
+    """The instrumented model of an arena file and its flattened MJCF."""
+    _require_file(path)
     _check_text(path, path)
     try:
         spec = mj.MjSpec.from_file(str(path))
@@ -397,7 +403,10 @@ def compile_arena(path: Path) -> tuple[mj.MjModel, str]:
         raise
     except Exception as err:  # mujoco reports XML and compile errors as ValueError
         reason = _one_line(err) or type(err).__name__
-        raise ModelError(f"{path}: malformed MJCF: {reason}") from None
+        raise ModelError(
+            f"{path}: malformed MJCF: {reason}; fix the file, or pass an arena MJCF such as"
+            " the bundled assets/arena.xml"
+        ) from None
     return model, spec.to_xml()
 
 
@@ -655,8 +664,7 @@ def _load(path: str, mtime_ns: int, size: int) -> Arena:
 def load_arena(path: str | Path | None = None) -> Arena:
     """Compile an arena MJCF (default: the bundled one), checked; cached per file version."""
     path = Path(path) if path else ARENA_XML
-    if not path.is_file():
-        raise ModelError(f"{path}: file not found (pass the path of an arena MJCF file)")
+    _require_file(path)
     stat = path.stat()
     return _load(str(path), stat.st_mtime_ns, stat.st_size)
 

@@ -33,6 +33,14 @@ def light_level(counts: Any, dark: float, bright: float) -> Any:
     return xp.clip((dark - counts) / (dark - bright), 0.0, 1.0)
 
 
+def motor_usage(commands: Any, full_speed: float) -> Any:
+    """(B,) how hard each robot's motors run: its two wheel commands' mean magnitude as a
+    fraction of full speed. It drains the robot's energy (the task) and warms it (its
+    temperature sensation)."""
+    xp = namespace(commands)
+    return xp.sum(xp.abs(commands), axis=-1) / 2.0 / full_speed
+
+
 class InfraRed:
     """IR rays -> Khepera IR counts (0..1023, more = nearer).
 

@@ -39,7 +39,7 @@ from emorl.arrays import (
     to_numpy,
 )
 from emorl.world.khepera import N_IR, Arena, KheperaPhysics, lamps_active, load_arena
-from emorl.world.sensing import LIGHT_MODELS, InfraRed, Light, LightModelName
+from emorl.world.sensing import LIGHT_MODELS, InfraRed, Light, LightModelName, motor_usage
 from emorl.world.variation import Body, Randomisation, apply_body, draw_body
 
 SPAWN_ATTEMPTS = 10_000
@@ -101,6 +101,11 @@ class TaskConfig:
             )
         if self.control_timestep <= 0.0:
             raise ValueError("task.control_timestep must be > 0 (seconds per control step)")
+        if self.eating_threshold > 1.0:
+            raise ValueError(
+                f"task.eating_threshold = {self.eating_threshold!r}: a light level, in [0, 1]"
+                " (above 1 nothing is ever eaten)"
+            )
         if self.light_model not in LIGHT_MODELS:
             raise ValueError(
                 f"task.light_model = {self.light_model!r}: use one of {', '.join(LIGHT_MODELS)}"
@@ -312,7 +317,7 @@ class Foraging:
         contributions = self._contributions(world)
         eaten = self._eat(contributions)
 
-        usage = xp.sum(xp.abs(self.command), axis=1) / 2.0 / self.full_speed
+        usage = motor_usage(self.command, self.full_speed)
         drain = (self.drain_idle + self.drain_speed * usage) * self.dt
         self.energy = xp.clip(self.energy + eaten - drain, 0.0, 1.0)
 

@@ -52,9 +52,6 @@ BATCHED_BODY_FIELDS = (
 """The model fields a randomised body changes (`variation.apply_body`): one row per robot
 in the warp model where some robot's body is randomised."""
 
-HUGE_STATE = 1e10
-"""A position or velocity beyond this is a blown-up state (MuJoCo's own `mjMAXVAL`)."""
-
 CONTACTS_PER_ROBOT = 32
 """Contacts allocated per world: two tyres and a caster on the floor and a chassis against
 at most a corner's walls need a dozen."""
@@ -279,5 +276,6 @@ class WarpRobots:
 
     @staticmethod
     def _finite(state: Any) -> Any:
-        """(B,) whether each world's state is finite and not huge, on the device."""
-        return torch.all(torch.isfinite(state) & (torch.abs(state) < HUGE_STATE), dim=1)
+        """(B,) whether each world's state is finite and within MuJoCo's `mjMAXVAL` (beyond it, a
+        blown-up state), on the device."""
+        return torch.all(torch.isfinite(state) & (torch.abs(state) < mj.mjMAXVAL), dim=1)
