@@ -156,8 +156,11 @@ def figures_command(options: FiguresOptions) -> None:
     from emorl.experiments.results import load_results
 
     root = options.folder
+    skipped = []
     if (root / folders.SWEEP_FILE).is_file():
-        runs = [root / r["folder"] for r in load_results(root) if "summary" in r]
+        results = load_results(root)
+        runs = [root / r["folder"] for r in results if "summary" in r]
+        skipped = [r for r in results if "summary" not in r]
     elif (root / folders.SUMMARY_FILE).is_file():
         runs = [root]
     else:
@@ -165,6 +168,11 @@ def figures_command(options: FiguresOptions) -> None:
     for folder in runs:
         draw(folder)
     print(f"figures of {len(runs)} run(s) drawn")
+    broken = [r for r in skipped if r.get("error", "").startswith("broken trial")]
+    for r in broken:
+        print(f"skipped {root / r['folder']}: {r['error']}")
+    if len(skipped) > len(broken):
+        print(f"skipped {len(skipped) - len(broken)} trial(s) not finished")
 
 
 def view_command(options: Any) -> None:

@@ -441,3 +441,16 @@ def test_an_out_that_is_a_file_or_done_data_of_other_settings_is_refused(tmp_pat
     text = str(stop.value.code)
     assert "ran 6 s, this sweep's trials run 1 s" in text and "\n" not in text, text
     assert not other.exists()
+
+
+def test_figures_of_a_sweep_name_the_broken_trials_they_skip(tmp_path, capsys):
+    from emorl.cli import main
+
+    root = sweep(tiny(tmp_path, "figures", backend="serial", seeds=1))
+    broken = sorted(root.glob("trials/*/seed-0"))[0]
+    (broken / "summary.json").write_text('{"bumps": "x"}')
+    main(["figures", str(root)])
+    printed = capsys.readouterr().out
+    assert "figures of 1 run(s) drawn" in printed
+    assert f"skipped {broken}: broken trial" in printed
+    assert not (broken / "figures").exists()
