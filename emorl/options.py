@@ -116,7 +116,12 @@ def parse(
     except SystemExit as exit:
         if exit.code in (0, None):
             raise
-        return _raise(one_line(errors.getvalue(), kind), command)
+        message = one_line(errors.getvalue(), kind)
+        flag = next((a.split("=", 1)[0] for a in args if a.startswith("--") and "=" in a
+                     and message == f"unexpected {a.split('=', 1)[1]!r}"), None)  # fmt: skip
+        if flag is not None:  # '--overwrite=maybe': argparse names only the value
+            message = f"{flag} is a flag and takes no value: give {flag} alone"
+        return _raise(message, command)
 
 
 def _raise(message: str, command: str) -> Any:

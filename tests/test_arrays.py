@@ -73,6 +73,12 @@ def test_tables_and_grids_agree_on_torch():
     np.testing.assert_allclose(got.numpy(), expected, rtol=0, atol=1e-15)
 
 
-def test_numpy_is_its_own_namespace():
-    r = streams([1])
+def test_moving_the_streams_to_numpy_keeps_them_as_they_are():
+    r, fresh = streams([1, 2]), streams([1, 2])
+    r.uniform(3)
+    fresh.uniform(3)
+    keys, drawn = r.keys, r.drawn
     assert r.to(NUMPY) is r and r.xp is NUMPY
+    assert r.keys is keys and r.drawn is drawn, "the host streams were copied"
+    assert r.keys.dtype == np.uint64 and r.drawn.dtype == np.uint64
+    np.testing.assert_array_equal(r.uniform(4), fresh.uniform(4))

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 from dm_env import test_utils
 
-from emorl.envs import ActionEnvironment, BehaviourEnvironment, EnvConfig, Foragers, make
+from emorl.envs import BehaviourEnvironment, EnvConfig, Foragers, make
 from emorl.experiments.config import RunConfig, replace
 from emorl.mind.behaviours import BEHAVIOURS
 
@@ -143,7 +143,6 @@ def test_bad_env_configs_are_one_line():
     env.reset()
     with pytest.raises(ValueError, match="choose a behaviour 0 .. 2"):
         env.step(7)
-    assert isinstance(ActionEnvironment(EnvConfig()), dm_env.Environment)
 
 
 class _DmEnvConformance(test_utils.EnvironmentTestMixin):

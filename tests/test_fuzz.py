@@ -65,7 +65,7 @@ def option_cases() -> list[tuple[str, list[str], str]]:
                 continue
             values = bad_values(kind)
             if kind is bool:
-                cases.append((command, [*extra, f"{option}=maybe"], ""))
+                cases.append((command, [*extra, f"{option}=maybe"], f"{option} is a flag"))
             cases += [(command, [*extra, option, value], option) for value in values]
         cases.append((command, [*extra, "--bogus"], "--bogus"))
     cases.append(("run", ["--out", NEVER, *QUICK, "--seed"], "--seed"))

@@ -42,5 +42,11 @@ def test_the_fingerprint_tells_numpy_simd_kernels_apart():
 
 
 def test_the_description_names_numpy_simd_and_mujoco():
+    import mujoco
+
     text = kernels.describe()
-    assert "numpy" in text and "mujoco" in text
+    assert text.startswith("numpy") and text.endswith(f"mujoco {mujoco.__version__}"), text
+    features = pytest.importorskip("numpy._core._multiarray_umath").__cpu_features__
+    for level in kernels.SIMD_LEVELS:  # named exactly where numpy dispatches to it
+        named = text.split()[2].rstrip(",").split("/")
+        assert (level in named) == bool(features.get(level)), (level, text)

@@ -114,6 +114,8 @@ def test_a_float32_learner_makes_the_float64_learners_choices(tmp_path):
         workers=2,
     )  # fmt: skip
     assert result.memory[32] < 0.55 * result.memory[64], result.memory
+    assert sorted(result.first_other_choice) == sorted(result.q_difference) == [0, 1], result
+    assert result.metrics[64] and all(len(v) == 2 for v in result.metrics[64].values()), result
     assert all(at == math.inf for at in result.first_other_choice.values()), result
     assert all(0.0 < gap < 1e-4 for gap in result.q_difference.values()), result
     assert result.metrics[32] == result.metrics[64]

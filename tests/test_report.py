@@ -207,21 +207,38 @@ def test_the_claims_preset_has_every_protocol_claims_conditions(tmp_path):
 
 
 def test_hormones_replayed_on_one_trace_change_only_the_feelings(tmp_path):
-    """The same recorded sensations felt twice: without hormones the feelings equal the
-    sensations, so the dominant emotion follows them alone."""
+    """The same recorded sensations felt twice: with hormones a bump's fear outlasts the
+    bump; without, the feelings equal the sensations, so the dominant emotion follows them
+    alone, step by step as the emotion model itself gives it."""
+    import dataclasses
+
     from emorl.experiments.config import RunConfig, replace
     from emorl.experiments.inertia import changes_per_hour, replay_moods, trace_inertia
     from emorl.experiments.run import run
-    from emorl.mind.emotions import EmotionConfig
+    from emorl.mind.emotions import EMOTIONS, EmotionConfig, EmotionModel
+    from emorl.mind.sensations import SENSATIONS
+
+    fear, dt = EMOTIONS.index("fear"), 0.02
+    calm, pain = [0.0] * 8, [0.0, 1.0] + [0.0] * 6  # a hard bump: pain alone
+    trace = np.array([calm] * 50 + [pain] * 5 + [calm] * 100)
+    moods = replay_moods(trace, EmotionConfig(), dt=dt)
+    assert (moods[54] == fear).all(), "the bump frightened neither"
+    after = moods[55:80]  # the half second after the bump
+    assert (after[:, 0] == fear).all(), "the hormones held no fear past the bump"
+    assert not (after[:, 1] == fear).any(), "without hormones, fear outlived the bump"
+    bare = EmotionModel([dataclasses.replace(EmotionConfig(), hormone_gain=0.0)], dt)
+    np.testing.assert_array_equal(moods[:, 1], [bare.step(row[None]).dominant[0] for row in trace])
 
     folder = run(replace(RunConfig(), {"quick": True, "quick_duration": 30.0, "progress": False,
                                        "figures": False, "out": str(tmp_path / "r")}))  # fmt: skip
-    numbers = trace_inertia(folder, fraction=1.0)
-    assert numbers["changes_without"] >= numbers["direct_without"] >= 0
-    assert set(numbers) == {"changes_with", "changes_without", "direct_with", "direct_without"}
-    steps = np.array([[0.0] * 8, [0.0, 1.0] + [0.0] * 6])  # calm, then a hard bump (pain)
-    moods = replay_moods(np.repeat(steps, 50, axis=0), EmotionConfig(), dt=0.02)
-    assert moods.shape == (100, 2)
+    table = records.load_rollout(folder)
+    recorded = np.stack([table.column(f"sensation_{s}").to_numpy() for s in SENSATIONS], 1)
+    half = recorded[len(recorded) // 2 :]
+    replayed = replay_moods(half, EmotionConfig(), dt=dt)
+    with_, without = changes_per_hour(replayed[:, 0], dt), changes_per_hour(replayed[:, 1], dt)
+    numbers = trace_inertia(folder, fraction=0.5)
+    assert (numbers["changes_with"], numbers["direct_with"]) == with_
+    assert (numbers["changes_without"], numbers["direct_without"]) == without
     total, direct = changes_per_hour(np.array([0, 0, 2, 2, 0, -1, 1]), dt=1.0)
     assert (total, direct) == (4 * 3600 / 7, 2 * 3600 / 7)
 

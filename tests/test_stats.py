@@ -231,7 +231,7 @@ def test_bad_samples_raise_one_line_value_errors():
 def test_bad_options_raise_one_line_value_errors():
     good, other = [1.0, 2.0, 3.0], [2.0, 3.0, 5.0]
     assert "alternative" in _one_line_error(lambda: compare(good, other, alternative="bigger"))
-    assert "test" in _one_line_error(lambda: compare(good, other, test="ttest"))
+    assert _one_line_error(lambda: compare(good, other, test="ttest")).startswith("test must be")
     assert "margin" in _one_line_error(lambda: equivalence(good, other, 0.0))
     assert "margin" in _one_line_error(lambda: verdict(good, other, "equivalent"))
     assert "claim" in _one_line_error(lambda: verdict(good, other, "better"))

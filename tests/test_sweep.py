@@ -307,7 +307,7 @@ def test_ctrl_c_stops_a_process_sweep_in_one_line_and_keeps_what_finished(tmp_pa
         status = records.read_status(folder)
         assert status["state"] == "failed" and "interrupted at t = " in status["error"]
     queued = root / "trials" / "duration=600" / "seed-2"
-    assert not records.run_is_finished(queued)  # it never ran to its end
+    assert not (queued / "status.json").exists()  # it never started
 
 
 def test_once_a_sweep_is_told_to_stop_a_second_signal_kills_it_at_once():

@@ -327,20 +327,49 @@ def test_lamps_rays_and_wheels_follow_the_rows(app: View):
     assert any(not np.allclose(b, a) for b, a in zip(before, after, strict=True))
 
 
+@contextlib.contextmanager
+def _every_event(replay):
+    """The short test run makes decisions only: give its replay two events of every kind,
+    interleaved, for the length of a test."""
+    saved = dict(replay.events)
+    step = replay.n // (2 * len(EVENT_KINDS) + 1)
+    for i, kind in enumerate(EVENT_KINDS):
+        replay.events[kind] = np.array([step * (i + 1), step * (i + 1 + len(EVENT_KINDS))])
+    try:
+        yield
+    finally:
+        replay.events.clear()
+        replay.events.update(saved)
+
+
+def test_events_are_read_from_the_rollout_columns():
+    from emorl.viewer.data import _events
+
+    columns = {"deaths": np.array([0, 0, 1, 1, 2]), "bump": np.array([0, 1, 0, 1, 0]),
+               "decision": np.array([1, 0, 0, 1, 0])}  # fmt: skip
+    dominant = np.array(["happiness", "happiness", "fear", "fear", "happiness"])
+    events = _events(columns, dominant)
+    expected = {"decision": [0, 3], "death": [2, 4], "collision": [1, 3], "emotion": [2, 4]}
+    assert set(events) == set(EVENT_KINDS)
+    for kind, frames in expected.items():
+        np.testing.assert_array_equal(events[kind], frames, err_msg=kind)
+
+
 def test_timeline_jumps_to_each_event(app: View, run_folder: Path):
     table = records.load_rollout(run_folder)
     decisions = np.flatnonzero(table.column("decision").to_numpy(zero_copy_only=False))
-    dominant = np.asarray(table.column("dominant").to_pylist())
-    changes = np.flatnonzero(dominant[1:] != dominant[:-1]) + 1
     assert len(decisions) > 1
-    app.set_frame(0)
-    assert app.jump("decision") == next(d for d in decisions if d > 0)
-    assert app.frame == next(d for d in decisions if d > 0)
-    if len(changes):
+    np.testing.assert_array_equal(app.replay.events["decision"], decisions)
+    with _every_event(app.replay):
+        for kind in EVENT_KINDS:
+            first, second = (int(f) for f in app.replay.events[kind])
+            app.set_frame(0)
+            assert app.jump(kind) == first and app.frame == first, kind
+            assert app.jump(kind) == second, kind
+            assert app.jump(kind) is None and app.frame == second, kind
+            assert app.jump(kind, forward=False) == first, kind
         app.set_frame(0)
-        assert app.jump("emotion") == changes[0]
-    for kind in EVENT_KINDS:
-        assert next_event(app.replay, kind, app.replay.n - 1) is None
+        assert app.jump("any") == min(int(f[0]) for f in app.replay.events.values())
 
 
 def test_play_pause_and_speed(app: View):
@@ -837,19 +866,18 @@ def test_every_plot_ticks_the_events_in_its_window(app: View):
     from emorl.viewer.plots import chart_data, tick_heights, window
 
     replay, plots = app.replay, app.plots
-    kinds = [k for k in EVENT_KINDS if len(replay.events[k])]
-    assert kinds, "the test run has no events"
-    for kind in kinds:
-        frame = int(replay.events[kind][0])
-        index = window(replay, frame, plots.window_seconds, plots.style)
-        for key, chart in plots.charts.items():
-            data = chart_data(replay, chart, plots.extra, index, frame, plots.style)
-            ticks = data[1 + len(chart.lines) + EVENT_KINDS.index(kind)]
-            at = np.flatnonzero(np.isfinite(ticks))
-            assert at.size, f"no {kind} tick on the {key} plot"
-            assert np.all(ticks[at] == tick_heights(plots.style)[kind])
-            nearest = np.min(np.abs(data[0][at] - replay.time[frame]))
-            assert nearest <= 2 * replay.dt * max(1, len(index) // plots.style.max_points + 1)
+    with _every_event(replay):
+        for kind in EVENT_KINDS:
+            frame = int(replay.events[kind][0])
+            index = window(replay, frame, plots.window_seconds, plots.style)
+            for key, chart in plots.charts.items():
+                data = chart_data(replay, chart, plots.extra, index, frame, plots.style)
+                ticks = data[1 + len(chart.lines) + EVENT_KINDS.index(kind)]
+                at = np.flatnonzero(np.isfinite(ticks))
+                assert at.size, f"no {kind} tick on the {key} plot"
+                assert np.all(ticks[at] == tick_heights(plots.style)[kind])
+                nearest = np.min(np.abs(data[0][at] - replay.time[frame]))
+                assert nearest <= 2 * replay.dt * max(1, len(index) // plots.style.max_points + 1)
 
 
 def test_a_click_on_the_robot_or_a_lamp_inspects_it(viewer: ViewerApp, browser, tmp_path):

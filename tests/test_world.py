@@ -89,8 +89,11 @@ def test_a_derived_reference_is_measured_on_the_same_rig(rig):
     manoeuvre, argument = check.basis
     basis = fidelity.MANOEUVRES[manoeuvre](rig, argument)[0]
     result = fidelity.measure(check, rig)
-    assert result.target == pytest.approx(check.target + check.scale * basis)
-    assert result.low < result.target < result.high
+    centre = check.target + check.scale * basis
+    width = max(check.relative * abs(centre), check.absolute)
+    assert result.target == pytest.approx(centre)
+    assert (result.low, result.high) == pytest.approx((centre - width, centre + width))
+    assert result.passed == all(centre - width <= v <= centre + width for v in result.values)
 
 
 # --- Stability --------------------------------------------------------------------------
