@@ -97,7 +97,7 @@ def check_address(host: str, port: int) -> None:
                     f" take {DEFAULT_PORT} or the next free port"
                 ) from None
             raise ValueError(
-                f"--host {host} {port}: cannot listen there ({error.strerror}); give an"
+                f"--host {host}: cannot listen there ({error.strerror}); give an"
                 " address of this machine, such as 127.0.0.1"
             ) from None
 
