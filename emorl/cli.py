@@ -189,9 +189,10 @@ def fidelity_command(options: Any) -> None:
 
 @contextlib.contextmanager
 def _kill_stops_like_ctrl_c(wanted: bool) -> Iterator[None]:
-    """`kill` (SIGTERM) stops a run or a sweep as Ctrl-C does: a run keeps its rows and
-    says where it stopped, instead of dying with its status left at "running". Other
-    commands keep the default (they die by the signal)."""
+    """`kill` (SIGTERM) stops a run, a sweep or a clip's render as Ctrl-C does: a run keeps
+    its rows and says where it stopped, instead of dying with its status left at
+    "running"; a clip leaves no unfinished file. Other commands keep the default (they die
+    by the signal)."""
     if not wanted or threading.current_thread() is not threading.main_thread():
         yield  # signal handlers belong to the main thread
         return
@@ -214,14 +215,17 @@ def main(argv: list[str] | None = None) -> None:
     name = f"{PROG} {argv[0]}" if argv and not argv[0].startswith("-") else PROG
     from emorl.experiments.run import TrialFailed
 
+    clip = False
     try:
         union, handlers = commands()
         options = parse(union, argv, prog=PROG, description=DESCRIPTION)
         handler = handlers[type(options)]
-        with _kill_stops_like_ctrl_c(handler in (run_command, sweep_command)):
+        clip = handler is view_command and options.video is not None
+        with _kill_stops_like_ctrl_c(handler in (run_command, sweep_command) or clip):
             handler(options)
     except KeyboardInterrupt:  # Ctrl-C outside a run's loop (a run keeps its partial summary)
-        sys.exit(f"{name}: interrupted; what finished is kept, and a rerun resumes")
+        kept = "no clip was written" if clip else "what finished is kept, and a rerun resumes"
+        sys.exit(f"{name}: interrupted; {kept}")
     except BrokenPipeError:  # `emorl run --help | head`: the reader left; nothing to say
         sys.stderr.close()
         sys.exit(1)

@@ -207,12 +207,12 @@ def _robot(app: View):
     return handle
 
 
-def _wait(condition, timeout: float = LIVE_TIMEOUT_S) -> bool:
+def _wait(condition, timeout: float = LIVE_TIMEOUT_S, poll: float = 0.1) -> bool:
     deadline = time.monotonic() + timeout
     while time.monotonic() < deadline:
         if condition():
             return True
-        time.sleep(0.1)
+        time.sleep(poll)
     return condition()
 
 
@@ -945,6 +945,23 @@ def test_a_video_clip_renders_the_replay_from_and_to_a_time(run_folder: Path, tm
         assert bad.returncode == 1 and len(bad.stderr.strip().splitlines()) == 1, bad.stderr
         assert message in bad.stderr
     assert not (tmp_path / "b.mp4").exists() and not (tmp_path / "b.html").exists()
+
+
+def test_a_clip_killed_while_rendering_leaves_no_file(run_folder: Path, tmp_path):
+    """`kill` stops a clip's render as Ctrl-C does: one line, and neither the clip nor its
+    unfinished temporary file is left behind."""
+    out = tmp_path / "clip.mp4"
+    clip = subprocess.Popen(
+        [sys.executable, "-m", "emorl.cli", "view", str(run_folder), "--video", str(out)],
+        stderr=subprocess.PIPE, text=True,
+    )  # fmt: skip
+    assert _wait(lambda: any(tmp_path.glob(".clip.mp4.*.tmp.mp4")), timeout=120.0, poll=0.01)
+    clip.terminate()
+    _, errors = clip.communicate(timeout=60)
+    assert clip.returncode == 1 and errors.strip().splitlines() == [
+        "emorl view: interrupted; no clip was written"
+    ], errors
+    assert list(tmp_path.iterdir()) == []
 
 
 def test_plots_and_trail_are_sent_only_when_they_change(app: View):

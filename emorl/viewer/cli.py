@@ -119,16 +119,19 @@ def view(options: ViewOptions) -> None:
             wait_for_rows(path, playback.follow_poll_seconds, playback.appear_timeout_seconds)
         if options.background:  # rows to show: load and serve at normal priority, so the
             normal_priority()  # URL comes in seconds even with every core busy
+    except KeyboardInterrupt:
+        return
+    if options.video is not None:  # Ctrl-C or kill reaches the CLI: "no clip was written"
+        from emorl.viewer.video import render_clip
+
+        out = render_clip(
+            path, options.video, options.video_from, options.video_to, options.overwrite
+        )
+        print(f"{PROG}: wrote {out} ({out.stat().st_size / BYTES_PER_MB:.1f} MB)")
+        return
+    try:
         from emorl.viewer.app import export_html, serve
 
-        if options.video is not None:
-            from emorl.viewer.video import render_clip
-
-            out = render_clip(
-                path, options.video, options.video_from, options.video_to, options.overwrite
-            )
-            print(f"{PROG}: wrote {out} ({out.stat().st_size / BYTES_PER_MB:.1f} MB)")
-            return
         if options.export is not None:
             out = export_html(
                 path,

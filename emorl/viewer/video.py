@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import dataclasses
 import os
+import signal
 import subprocess
 import sys
 from pathlib import Path
@@ -71,9 +72,17 @@ def render_clip(
     command = [sys.executable, "-m", "emorl.viewer.video", str(path), str(out), str(start)]
     command += [] if stop is None else [str(stop)]
     env = {**os.environ, "MUJOCO_GL": VIDEO_GL, "PYOPENGL_PLATFORM": VIDEO_GL}
-    result = subprocess.run(command, env=env, capture_output=True, text=True)
-    if result.returncode != 0:
-        lines = result.stderr.strip().splitlines() or ["the renderer failed"]
+    child = subprocess.Popen(
+        command, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True
+    )
+    try:
+        _, errors = child.communicate()
+    except BaseException:  # Ctrl-C or kill: the child removes its unfinished file
+        child.terminate()
+        child.wait()
+        raise
+    if child.returncode != 0:
+        lines = errors.strip().splitlines() or ["the renderer failed"]
         raise RunFolderError(lines[-1])
     return Path(out)
 
@@ -152,10 +161,19 @@ def _render(path: Path, out: Path, start: float, stop: float | None, style: Vide
         temp.unlink(missing_ok=True)
 
 
+def _stop(signum: int, frame: object) -> None:
+    """`kill` ends the render as Ctrl-C does: through `finally`, which removes the
+    unfinished file."""
+    raise KeyboardInterrupt
+
+
 if __name__ == "__main__":
+    signal.signal(signal.SIGTERM, _stop)
     args = sys.argv[1:]
     try:
         _render(Path(args[0]), Path(args[1]), float(args[2]),
                 float(args[3]) if len(args) > 3 else None, VideoStyle())  # fmt: skip
     except (RunFolderError, ValueError, OSError) as error:
         sys.exit(" ".join(str(error).split()))
+    except KeyboardInterrupt:
+        sys.exit("the clip was stopped before its end; nothing was written")
