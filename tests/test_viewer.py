@@ -670,10 +670,18 @@ def test_exported_html_plays_without_a_server(run_folder: Path, browser, tmp_pat
         (["--port", "99999"], "--port 99999: give a port 1 .. 65535"),
         (["--port", "-5"], "--port -5: give a port 1 .. 65535"),
         (["--host", "10.255.255.1", "--port", "8090"], "cannot listen there"),
+        (["--host", "10.255.255.1"], "--host 10.255.255.1: cannot listen there"),
         (["--host", "no such host"], "does not resolve"),
         (["--port", "{taken}"], "is in use on 127.0.0.1; pick another"),
     ],
-    ids=["port too high", "negative port", "foreign host", "unresolvable host", "port in use"],
+    ids=[
+        "port too high",
+        "negative port",
+        "foreign host",
+        "foreign host, no port",
+        "unresolvable host",
+        "port in use",
+    ],
 )
 def test_a_bad_host_or_port_is_one_line_and_never_hangs(run_folder: Path, args, message):
     import socket
@@ -1053,6 +1061,26 @@ def test_a_click_on_a_plot_seeks_to_the_time_under_it(viewer: ViewerApp, browser
         page.screenshot(path=str(tmp_path / "seek.png"))
 
 
+def test_the_page_s_condition_and_seed_pickers_open_that_trial(sweep: Path, browser):
+    """The Sweep folder's dropdowns, used in the page as a user would, switch the trial."""
+    served = serve(sweep, port=0)
+    try:
+        with _viewer_page(browser, served) as (page, viewer):
+            assert viewer.replay.folder == sweep / "learned-1"
+            page.get_by_role("combobox", name="Condition").click()
+            page.get_by_role("option", name="random").click()
+            assert _wait(lambda: viewer.replay.folder == sweep / "random-1", timeout=10.0)
+            assert viewer._seed.options == ("1", "2")
+            page.get_by_role("combobox", name="Condition").click()
+            page.get_by_role("option", name="learned").click()
+            assert _wait(lambda: viewer.replay.folder == sweep / "learned-1", timeout=10.0)
+            page.get_by_role("combobox", name="Seed").click()
+            page.get_by_role("option", name="2", exact=True).click()
+            assert _wait(lambda: viewer.replay.folder == sweep / "learned-2", timeout=10.0)
+    finally:
+        served.close()
+
+
 @pytest.fixture(scope="module")
 def paper_sweep(tmp_path_factory) -> Path:
     """The paper preset's conditions, 2 seeds of 4 s: every claim has its two conditions."""
@@ -1074,11 +1102,22 @@ def test_the_sweep_page_lists_the_claims_and_opens_their_trials(paper_sweep, bro
             assert (viewer.trial.condition, viewer.trial.seed) == ("random", 0)
             assert viewer._condition.value == "random"
             assert "emotion vs random" in viewer._notice.content
+            # The notice is the last message open_claim sends: once the page shows it, the
+            # new trial's scene and widgets are in and the panel no longer moves under a click.
+            page.wait_for_function(
+                "text => document.body.innerText.includes(text)",
+                arg="showing random",
+                timeout=LOAD_TIMEOUT_MS,
+            )
             page.get_by_text("Claims", exact=True).click()
             page.get_by_role("button", name="Learning curves").click()
             page.wait_for_selector(".mantine-Modal-content img", timeout=LOAD_TIMEOUT_MS)
             assert page.locator(".mantine-Modal-content img").bounding_box()["width"] > 200
             page.screenshot(path=str(tmp_path / "claims.png"))
+            page.get_by_role("button", name="Close").click()
+            page.get_by_role("button", name="condition a").click()  # the user's way in
+            wanted = viewer.claims[first].a
+            assert _wait(lambda: viewer.trial.condition == wanted, timeout=10.0), wanted
     finally:
         served.close()
 

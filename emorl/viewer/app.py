@@ -489,6 +489,20 @@ class View:
             if event.client is not None:
                 self.overlay(self._overlay.value)
 
+        @self._condition.on_update
+        def _(event: viser.GuiEvent) -> None:
+            if event.client is None:
+                return
+            seeds = [str(s) for s in self.target.seeds(self._condition.value)]
+            self._seed.options = seeds
+            self._seed.value = seeds[0]
+            self.select(self._condition.value, int(seeds[0]))
+
+        @self._seed.on_update
+        def _(event: viser.GuiEvent) -> None:
+            if event.client is not None:
+                self.select(self._condition.value, int(self._seed.value))
+
         self._build_claims()
 
     def _build_claims(self) -> None:
@@ -542,20 +556,6 @@ class View:
         with client.gui.add_modal("Learning curves (mean, 95 % CI over seeds)") as modal:
             client.gui.add_image(image[..., :3])
             client.gui.add_button("Close").on_click(lambda _: modal.close())
-
-        @self._condition.on_update
-        def _(event: viser.GuiEvent) -> None:
-            if event.client is None:
-                return
-            seeds = [str(s) for s in self.target.seeds(self._condition.value)]
-            self._seed.options = seeds
-            self._seed.value = seeds[0]
-            self.select(self._condition.value, int(seeds[0]))
-
-        @self._seed.on_update
-        def _(event: viser.GuiEvent) -> None:
-            if event.client is not None:
-                self.select(self._condition.value, int(self._seed.value))
 
     def _sync_picker(self) -> None:
         if self.target.is_sweep:
