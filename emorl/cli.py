@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import contextlib
 import dataclasses
+import re
 import signal
 import sys
 import threading
@@ -19,7 +20,7 @@ from typing import Annotated, Any, Union
 
 import tyro
 
-from emorl.options import parse
+from emorl.options import field_paths, parse
 
 PROG = "emorl"
 DESCRIPTION = (
@@ -81,6 +82,35 @@ def commands() -> tuple[Any, dict[type, Any]]:
         FidelityOptions: fidelity_command,
     }
     return union, handlers
+
+
+UNKNOWN = re.compile(r"unknown option (--[\w.\-]+)(?:=(.*))?(?:; .*)?")
+"""`options.one_line`'s words for an option the command does not have."""
+
+
+def misplaced_setting(message: str, args: list[str]) -> str:
+    """A trial's setting given to the other command, in the words the right one takes:
+    `emorl sweep --duration 3` is `--set duration=3`, and `emorl run --set duration=3` is
+    `--duration 3`. (tyro would only name the other command's option.)"""
+    from emorl.experiments.config import RunConfig
+    from emorl.experiments.sweep import SWEEP_OWNED
+
+    found = UNKNOWN.fullmatch(message)
+    if not found or not args:
+        return message
+    option, inline = found.groups()
+    after = args.index(option) + 1 if option in args else len(args)
+    value = inline if inline is not None else (args[after] if after < len(args) else "VALUE")
+    fields = field_paths(RunConfig)
+    path = option[2:].replace("-", "_")
+    if args[0] == "sweep" and path in fields:
+        if path in SWEEP_OWNED:
+            return f"unknown option {option}; {SWEEP_OWNED[path]}"
+        return f"unknown option {option}; a trial's setting goes in --set: --set {path}={value}"
+    name, _, setting = value.partition("=")
+    if args[0] == "run" and option == "--set" and name in fields:
+        return f"unknown option --set; {PROG} run takes it as --{name.replace('_', '-')} {setting}"
+    return message
 
 
 def run_command(config: Any) -> None:
@@ -218,7 +248,7 @@ def main(argv: list[str] | None = None) -> None:
     clip = False
     try:
         union, handlers = commands()
-        options = parse(union, argv, prog=PROG, description=DESCRIPTION)
+        options = parse(union, argv, prog=PROG, description=DESCRIPTION, hint=misplaced_setting)
         handler = handlers[type(options)]
         clip = handler is view_command and options.video is not None
         with _kill_stops_like_ctrl_c(handler in (run_command, sweep_command) or clip):

@@ -13,6 +13,7 @@ against the nested config that raised it (`mind.learner`), and `one_line` names 
 
 from __future__ import annotations
 
+import ast
 import contextlib
 import dataclasses
 import io
@@ -20,7 +21,7 @@ import json
 import re
 import shlex
 import typing
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from typing import Any, TypeVar
 
 import tyro
@@ -39,6 +40,15 @@ CHOICE = re.compile(r"invalid choice '(.*)' for argument '(.*)'\. Expected one o
 
 MISSING_VALUE = re.compile(r"Missing value for argument '(.*)'\. Expected .* values?\.")
 """tyro's message for an option given without its value."""
+
+MISPLACED = re.compile(r"(\S+) \(applied to [^)]*\)")
+"""One word of tyro's 'Unrecognized or misplaced options' list, and the command it went to."""
+
+IN_HELP = re.compile(r"in (\S+ \S+) --help")
+"""The line under a suggestion that names the command it belongs to."""
+
+NO_PARSE = re.compile(r"Could not find valid parse for arguments: \[(.*)\]")
+"""tyro's message for words an option of several values could not read."""
 
 PYTHON_MESSAGES = {
     r"invalid literal for int\(\) with base 10: (.*)": r"\1 is not an integer",
@@ -89,11 +99,17 @@ def _table_rule(info: PrimitiveTypeInfo) -> PrimitiveConstructorSpec | None:
 
 
 def parse(
-    kind: Any, args: Sequence[str], prog: str, default: Any = None, description: str = ""
+    kind: Any,
+    args: Sequence[str],
+    prog: str,
+    default: Any = None,
+    description: str = "",
+    hint: Callable[[str, list[str]], str] | None = None,
 ) -> Any:
     """Parse `args` into `kind` (a config dataclass, or a union of tyro subcommands).
 
-    `--help` prints the help and exits 0; anything wrong raises ValueError with one line.
+    `--help` prints the help and exits 0; anything wrong raises ValueError with one line,
+    which `hint(message, args)`, where given, may reword with what the caller knows.
     """
     args = list(args)
     command = prog
@@ -116,7 +132,9 @@ def parse(
     except SystemExit as exit:
         if exit.code in (0, None):
             raise
-        message = one_line(errors.getvalue(), kind)
+        message = one_line(errors.getvalue(), kind, command)
+        if hint is not None:
+            message = hint(message, args)
         flag = next((a.split("=", 1)[0] for a in args if a.startswith("--") and "=" in a
                      and message == f"unexpected {a.split('=', 1)[1]!r}"), None)  # fmt: skip
         if flag is not None:  # '--overwrite=maybe': argparse names only the value
@@ -128,8 +146,9 @@ def _raise(message: str, command: str) -> Any:
     raise ValueError(f"{message} ({command} --help lists the options)")
 
 
-def one_line(panel: str, kind: Any = None) -> str:
-    """tyro's boxed error panel as one line: its message and a suggestion."""
+def one_line(panel: str, kind: Any = None, command: str = "") -> str:
+    """tyro's boxed error panel as one line: its message and a suggestion (only options
+    of `command`, as `emorl sweep`, when it is given: tyro also offers other commands')."""
     title = ""
     sections: list[list[str]] = [[]]
     for raw in panel.splitlines():
@@ -157,6 +176,10 @@ def one_line(panel: str, kind: Any = None) -> str:
         words = message.split(": ", 1)[1].split(", ")
         options = [w for w in words if w.startswith("-")]
         message = f"unknown option {options[0]}" if options else f"unexpected {words[0]!r}"
+    elif message.startswith("Unrecognized or misplaced options:"):  # 'X (applied to Y)'
+        words = MISPLACED.findall(message)
+        options = [w for w in words if w.startswith("-")]
+        message = f"unknown option {options[0]}" if options else f"unexpected {words[0]!r}"
     missing = MISSING_VALUE.fullmatch(message)
     if missing:
         message = f"option {missing.group(1)} needs a value"
@@ -167,11 +190,27 @@ def one_line(panel: str, kind: Any = None) -> str:
     typed = message.split("unknown option --", 1)[-1] if "unknown option --" in message else ""
     for section in sections[1:]:
         if section and section[0].startswith("Perhaps you meant"):
-            options = [line.split()[0] for line in section[1:] if line.startswith("--")]
+            options = [o for o, where in _suggestions(section[1:]) if where in ("", command)]
             options.sort(key=lambda o: o.rsplit(".", 1)[-1].lstrip("-") != typed)  # exact first
+            elsewhere = [(o, where) for o, where in _suggestions(section[1:])
+                         if where not in ("", command) and o == f"--{typed}"]  # fmt: skip
             if options:
                 message += f"; did you mean {' or '.join(options[:3])}?"
+            elif elsewhere:
+                message += f"; {elsewhere[0][0]} is an option of {elsewhere[0][1]}"
     return message
+
+
+def _suggestions(lines: list[str]) -> list[tuple[str, str]]:
+    """tyro's 'Perhaps you meant' entries: each option, and the command whose help lists
+    it ('in emorl run --help'), or '' where the entry names none."""
+    entries: list[list[str]] = []
+    for line in lines:
+        if line.startswith("--"):
+            entries.append([line.split()[0], ""])
+        elif entries and (where := IN_HELP.fullmatch(line)):
+            entries[-1][1] = where.group(1)
+    return [(option, where) for option, where in entries]
 
 
 def _name_option(message: str, kind: Any) -> str:
@@ -184,6 +223,10 @@ def _name_option(message: str, kind: Any) -> str:
     for python, plain in PYTHON_MESSAGES.items():
         text = re.sub(python, plain, text)
     if where.startswith("-"):  # a value tyro could not convert: it names the option itself
+        unparsed = NO_PARSE.fullmatch(text)
+        if unparsed:
+            words = " ".join(ast.literal_eval(f"[{unparsed.group(1)}]"))
+            return f"{where} {words!r}: {_wanted(kind, where)}"
         return f"{where} {text}"
     parts = [p for p in where.split(".") if p != INNER and not p[:1].isupper()]
     prefix = ".".join(parts)
@@ -193,6 +236,17 @@ def _name_option(message: str, kind: Any) -> str:
         rest = field.group(2)
         return f"--{path.replace('_', '-')}{'' if rest.startswith(':') else ' '}{rest}"
     return text
+
+
+def _wanted(kind: Any, option: str) -> str:
+    """What an option of several values takes, from its field's type."""
+    path = option.lstrip("-").replace("-", "_")
+    leaf = next((field_paths(c)[path] for c in _dataclasses(kind) if path in field_paths(c)), None)
+    items = set(typing.get_args(leaf)) - {Ellipsis}
+    if typing.get_origin(leaf) is tuple and items <= {float, int} and items:
+        what = "integers" if items == {int} else "numbers"
+        return f"give {what} separated by spaces"
+    return "not a value this option takes"
 
 
 def field_paths(cls: type, prefix: str = "") -> dict[str, Any]:

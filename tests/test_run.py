@@ -139,6 +139,9 @@ def test_a_killed_run_leaves_a_readable_rollout_and_says_it_did_not_finish(tmp_p
     "args, message",
     [
         (["--bogus", "1"], "unknown option --bogus"),
+        (["--set", "duration=1"], "unknown option --set; emorl run takes it as --duration 1"),
+        (["--seeds", "3"], "unknown option --seeds; --seeds is an option of emorl sweep"),
+        (["--mind.emotions.biases", "1", "x"], "biases '1 x': give numbers separated by spaces"),
         (["--reward", "x"], "did you mean --mind.controller.reward"),
         (["--mind.controller.reward", "foo"], "choose one of emotion, sensation"),
         (["--mind.controller.trigger", "sometimes"], "choose one of emotion, interval, step"),

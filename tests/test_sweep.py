@@ -209,6 +209,26 @@ def test_report_refuses_unknown_options_in_one_line(tmp_path, extra, message):
     assert len(text.splitlines()) == 1 and message in text, text
 
 
+@pytest.mark.parametrize(
+    "extra, message",
+    [
+        (["--duration", "3"], "unknown option --duration; a trial's setting goes in --set:"
+         " --set duration=3"),
+        (["--mind.learner.replay-rate=0.5"], "--set mind.learner.replay_rate=0.5"),
+        (["--seed", "3"], "unknown option --seed; the sweep gives each condition --seeds"),
+        (["--bogus"], "unknown option --bogus ("),
+    ],
+)  # fmt: skip
+def test_a_run_option_given_to_a_sweep_says_how_a_sweep_sets_it(tmp_path, extra, message):
+    """tyro would offer `--duration` (of `emorl run`), which a sweep does not take."""
+    out = tmp_path / "never"
+    with pytest.raises(SystemExit) as stop:
+        main(["sweep", "--out", str(out), *extra])
+    text = str(stop.value.code)
+    assert len(text.splitlines()) == 1 and message in text, text
+    assert not out.exists()
+
+
 def test_a_sweep_named_by_another_path_or_moved_resumes_its_finished_trials(tmp_path, monkeypatch):
     """Resume matches trials by what they compute, not by how their folder was spelled:
     a moved sweep, named by a relative path, reruns nothing and keeps every result."""
