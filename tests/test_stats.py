@@ -13,6 +13,7 @@ from emorl.experiments.stats import (
     holm,
     mean_ci,
     noninferiority,
+    power,
     verdict,
 )
 
@@ -252,3 +253,34 @@ def test_deaths_are_compared_as_rates_with_exposure():
     assert same.p_value == 1.0 and same.low == 0.0 and same.high == math.inf
     longer = rate_ratio(10, 20.0, 10, 10.0)
     assert longer.ratio == pytest.approx(0.5), "exposure counts: the same deaths in twice the time"
+
+
+def test_power_is_the_rate_at_which_the_test_concludes_its_claim():
+    """Simulated: draw two conditions with the SDs and sizes given, a true difference of one
+    margin (or none, for the margin claims), judge each draw; the fraction that reproduces
+    is the power the formula gives, within the simulation's error."""
+    rng = np.random.default_rng(3)
+    sizes, sds, margin = (20, 20), (1.0, 1.5), 0.8
+    for claim, shift in (("greater", margin), ("equivalent", 0.0), ("not less", 0.0)):
+        hits = 0
+        draws = 2000
+        for _ in range(draws):
+            a = rng.normal(shift, sds[0], sizes[0])
+            b = rng.normal(0.0, sds[1], sizes[1])
+            hits += verdict(a, b, claim, margin=margin).outcome == "reproduced"
+        expected = power(_exact(sds[0], sizes[0]), _exact(sds[1], sizes[1]), claim, margin)
+        assert abs(hits / draws - expected) < 0.04, (claim, hits / draws, expected)
+
+
+def _exact(sd: float, n: int) -> np.ndarray:
+    """n values whose sample SD is exactly `sd` (power depends on the SDs, not the draw)."""
+    z = np.linspace(-1.0, 1.0, n)
+    return z / z.std(ddof=1) * sd
+
+
+def test_power_is_nan_for_constant_samples_and_grows_with_seeds():
+    assert math.isnan(power([1.0, 1.0, 1.0], [2.0, 2.0], "greater", 0.5))
+    few, many = _exact(1.0, 5), _exact(1.0, 40)
+    for claim in ("greater", "less", "equivalent", "not less", "not greater"):
+        assert power(few, few, claim, 0.5) < power(many, many, claim, 0.5) <= 1.0
+    assert power(few, few, "equivalent", 0.5) <= power(few, few, "not less", 0.5)

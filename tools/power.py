@@ -21,8 +21,8 @@ import math
 from pathlib import Path
 
 import numpy as np
-from scipy import stats as sps
 
+from emorl.experiments import stats
 from emorl.experiments.report import ReportConfig, collect, gather
 
 PRIMARY = ("eaten_per_hour", "hungry_fraction", "deaths_per_hour")
@@ -32,17 +32,11 @@ REFERENCES = ("arbiter", "random")
 MAX_SEEDS = 10_000
 
 
-def one_sided_power(n: int, difference: float, sd: float, alpha: float) -> float:
-    """Power of a one-sided two-sample t-test with n per arm to detect `difference`."""
-    df = 2 * (n - 1)
-    ncp = difference / (sd * math.sqrt(2.0 / n))
-    return float(sps.nct.sf(sps.t.ppf(1.0 - alpha, df), df, ncp))
-
-
 def seeds_for(power: float, difference: float, sd: float, alpha: float, tost: bool) -> int:
-    """Fewest seeds per arm that reach `power` (TOST: with both one-sided tests)."""
+    """Fewest seeds per arm that reach `power` (TOST: with both one-sided tests), for two
+    arms of n seeds and one SD (df = 2 (n - 1))."""
     for n in range(2, MAX_SEEDS):
-        p = one_sided_power(n, difference, sd, alpha)
+        p = stats.one_sided_power(difference, sd * math.sqrt(2.0 / n), 2 * (n - 1), alpha)
         if (2.0 * p - 1.0 if tost else p) >= power:
             return n
     return MAX_SEEDS

@@ -13,6 +13,7 @@ from __future__ import annotations
 import contextlib
 import dataclasses
 import html
+import math
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -57,6 +58,12 @@ class ReportConfig:
     """Significance level of every test."""
     settled_fraction: float = 0.5
     """Metrics are averaged over this last fraction of each run's learning curve."""
+
+
+MARGINS = {"eaten_per_hour": "eaten_margin", "hungry_fraction": "hungry_margin",
+           "deaths_per_hour": "deaths_margin"}  # fmt: skip
+"""Each primary metric's ReportConfig margin: the smallest difference that counts on it,
+so also the difference the power column is computed for."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -217,7 +224,7 @@ def judge(claim: Claim, data, cfg: ReportConfig) -> dict[str, str]:
     if a is None or b is None or len(a) < 2 or len(b) < 2:
         missing = [c for c, v in ((claim.a, a), (claim.b, b)) if v is None or len(v) < 2]
         row.update(a="n/a", b="n/a", difference="-", test="-", p="-", holm="-",
-                   permutation="-", rate="-", verdict="inconclusive",
+                   permutation="-", power="-", rate="-", verdict="inconclusive",
                    why=f"fewer than 2 finished trials of {', '.join(missing)}")  # fmt: skip
         return row
     margin = getattr(cfg, claim.margin) if claim.margin else None
@@ -232,6 +239,8 @@ def judge(claim: Claim, data, cfg: ReportConfig) -> dict[str, str]:
         if min(ha, hb) > 0.0:
             rr = stats.rate_ratio(int(ka), float(ha), int(kb), float(hb), alternative=side)
             rate = f"{rr.ratio:.3g} [{rr.low:.3g}, {rr.high:.3g}], p {rr.p_value:.3g}"
+    effect = claim.margin or MARGINS.get(claim.metric, "")
+    power = stats.power(a, b, claim.rule, getattr(cfg, effect), cfg.alpha) if effect else math.nan
     row.update(
         a=_fmt_ci(a),
         b=_fmt_ci(b),
@@ -240,6 +249,7 @@ def judge(claim: Claim, data, cfg: ReportConfig) -> dict[str, str]:
         p=f"{evidence.p_value:.3g}",
         p_value=evidence.p_value,
         permutation=f"{stats.permutation_p(a, b, claim.rule, margin):.3g}",
+        power="-" if math.isnan(power) else f"{power:.2f}",
         rate=rate,
         holm="-",
         verdict=v.outcome,
@@ -300,9 +310,9 @@ def trace_claim(traces: dict[str, list[dict[str, float]]], cfg: ReportConfig) ->
 
 
 COLUMNS = ("claim", "compared", "metric", "a", "b", "difference", "test", "p", "holm",
-           "permutation", "rate", "verdict")  # fmt: skip
+           "permutation", "power", "rate", "verdict")  # fmt: skip
 HEADERS = ("claim", "conditions (a vs b)", "metric", f"a: mean [{CI} CI]", f"b: mean [{CI} CI]",
-           f"a - b [{CI} CI]", "test", "p", "p (Holm)", "p (permutation)",
+           f"a - b [{CI} CI]", "test", "p", "p (Holm)", "p (permutation)", "power at the margin",
            f"deaths rate ratio a/b [{CI} CI], Poisson p", "verdict")  # fmt: skip
 
 
@@ -391,9 +401,15 @@ VERDICT_COLOURS = {"reproduced": "tab:green", "not reproduced": "tab:red",
                    "inconclusive": "0.45"}  # fmt: skip
 
 
+MARGIN_RULES = {"equivalent": (-1.0, 1.0), "not less": (-1.0,), "not greater": (1.0,)}
+"""The claims judged against a margin, and the side(s) of zero their margin lies on."""
+
+
 def forest(judged: list[tuple[Claim, dict[str, Any]]], data, cfg: ReportConfig, out: Path):
     """Each claim's effect, a - b with its 95 % interval, one panel per metric, the margin
-    dashed where the claim has one, coloured by verdict (after Holm)."""
+    dashed where the claim has one, coloured by verdict (after Holm). Margin claims also
+    show the 90 % interval (at alpha 0.05), which a TOST or non-inferiority test passes
+    exactly when it lies within the margin."""
     panels: dict[str, list[tuple[Claim, dict[str, Any]]]] = {}
     for claim, row in judged:
         a, b = data.get(claim.a, {}).get(claim.metric), data.get(claim.b, {}).get(claim.metric)
@@ -410,10 +426,15 @@ def forest(judged: list[tuple[Claim, dict[str, Any]]], data, cfg: ReportConfig, 
             colour = VERDICT_COLOURS.get(row["verdict"], "0.45")
             spread = [[ci.difference - ci.low], [ci.high - ci.difference]]
             ax.errorbar(ci.difference, k, xerr=spread, fmt="o", color=colour, capsize=3)
+            if claim.rule in MARGIN_RULES:  # the interval these tests' verdicts answer to
+                inner = stats.difference_ci(data[claim.a][metric], data[claim.b][metric],
+                                            confidence=1.0 - 2.0 * cfg.alpha)  # fmt: skip
+                ax.plot([inner.low, inner.high], [k, k], color=colour, lw=4, alpha=0.45)
             if claim.margin:
                 margin = getattr(cfg, claim.margin)
-                ax.plot([-margin, -margin], [k - 0.35, k + 0.35], ls="--", color="0.3", lw=0.8)
-                ax.plot([margin, margin], [k - 0.35, k + 0.35], ls="--", color="0.3", lw=0.8)
+                for side in MARGIN_RULES.get(claim.rule, (-1.0, 1.0)):
+                    ax.plot([side * margin] * 2, [k - 0.35, k + 0.35], ls="--", color="0.3",
+                            lw=0.8)  # fmt: skip
         ax.axvline(0.0, color="0.6", lw=0.8)
         ax.set_yticks(range(len(rows)),
                       [f"{c.number} {c.family or ''}: {c.a} - {c.b}" for c, _ in rows],
@@ -422,8 +443,18 @@ def forest(judged: list[tuple[Claim, dict[str, Any]]], data, cfg: ReportConfig, 
         ax.set_xlabel(f"a - b, {METRICS[metric]}")
     handles = [plt.Line2D([], [], marker="o", ls="", color=c, label=v)
                for v, c in VERDICT_COLOURS.items()]  # fmt: skip
+    handles.append(
+        plt.Line2D(
+            [],
+            [],
+            color="0.45",
+            lw=4,
+            alpha=0.45,
+            label=f"{round((1 - 2 * cfg.alpha) * 100)} % interval (TOST, non-inferiority)",
+        )
+    )
     handles.append(plt.Line2D([], [], ls="--", color="0.3", label="margin"))
-    axes[0][-1].legend(handles=handles, fontsize=7, loc="lower right")
+    axes[0][-1].legend(handles=handles, fontsize=7, loc="upper left", bbox_to_anchor=(1.02, 1))
     fig.suptitle(f"Each claim's effect: difference of means with its {CI} interval")
     return save(fig, out / "forest.png")
 
@@ -749,8 +780,11 @@ def report(
            f"{cfg.eaten_margin:g} energy eaten/h, {cfg.hungry_margin:g} of the time hungry "
            f"and {cfg.deaths_margin:g} deaths/h; alpha = {cfg.alpha:g}, with Holm's "
            "correction across each learner's claims; a permutation test of the same "
-           "hypothesis as a robustness column. A claim that does not reproduce is reported "
-           "as such." + _kernels_note(evidence.kernels), ""]  # fmt: skip
+           "hypothesis as a robustness column. The power is each test's chance to conclude "
+           "its claim at these seeds and SDs (Welch, noncentral t): for a true difference of "
+           "one margin in the claimed direction, or of none for 'no difference' and 'at "
+           "least as good'; '-' where the metric has no margin. A claim that does not "
+           "reproduce is reported as such." + _kernels_note(evidence.kernels), ""]  # fmt: skip
     if rows:
         md += ["## Claims", ""] + _md_table(rows, COLUMNS, HEADERS) + [""]
         md += ["Why each verdict:", ""] + [f"- {r['claim']}: {r['why']}" for r in rows] + [""]

@@ -455,6 +455,29 @@ def permutation_p(a: Sample, b: Sample, claim: Claim, margin: float | None = Non
     return _permutation_p(xa, xb, m, "less")
 
 
+def one_sided_power(difference: float, se: float, df: float, alpha: float = ALPHA) -> float:
+    """Power of a one-sided t-test (standard error ``se``, ``df`` degrees of freedom) to
+    detect a true ``difference`` in its direction: scipy's noncentral t."""
+    if not (se > 0.0 and math.isfinite(df)):
+        return math.nan
+    return float(sps.nct.sf(sps.t.ppf(1.0 - alpha, df), df, difference / se))
+
+
+def power(a: Sample, b: Sample, claim: Claim, effect: float, alpha: float = ALPHA) -> float:
+    """The chance that :func:`verdict`'s test of ``claim`` would conclude it, at these
+    samples' sizes and SDs (Welch's standard error and df), in the case the claim's margin
+    stands for: a true difference of ``effect`` in the claimed direction for "greater" and
+    "less"; no true difference for "equivalent" (TOST at +-``effect``, the lower bound
+    2 x one side's power - 1) and for "not less" / "not greater" (margin ``effect``).
+    NaN where both samples are constant."""
+    _check_choice(claim, "claim", _CLAIMS)
+    se, df = _welch_se_df(_sample(a, "a"), _sample(b, "b"))
+    one_side = one_sided_power(_check_margin(effect), se, df, alpha)
+    if claim == "equivalent" and not math.isnan(one_side):
+        return max(0.0, 2.0 * one_side - 1.0)
+    return one_side
+
+
 def _fmt(c: Comparison) -> str:
     return (
         f"{c.test} ({c.alternative}) p={c.p_value:.3g}, mean diff={c.mean_diff:.3g}, "
