@@ -7,6 +7,7 @@ import contextlib
 import io
 import json
 import os
+import resource
 import shutil
 import socket
 import subprocess
@@ -28,7 +29,7 @@ from emorl.viewer import launch_background
 from emorl.viewer.app import View, ViewerApp, ViewerStyle, export_html, serve
 from emorl.viewer.cli import main as cli_main
 from emorl.viewer.data import EVENT_KINDS, next_event, open_target
-from emorl.viewer.live import wait_for_rows
+from emorl.viewer.live import may_leave_idle, wait_for_rows
 from emorl.viewer.scene import ROBOT_PATH
 from emorl.viewer.style import PlaybackStyle
 
@@ -476,8 +477,9 @@ def test_live_run_is_followed_until_the_user_scrubs_back(
 
     policies = []
 
-    def reload(*args, **kwargs):  # the real reload, noting its thread's CPU policy
-        policies.append(os.sched_getscheduler(0))
+    def reload(*args, **kwargs):  # the real reload, noting a follower's CPU policy
+        if "_follow_loop" in threading.current_thread().name:  # not a page's first load
+            policies.append(os.sched_getscheduler(0))
         return load_replay(*args, **kwargs)
 
     load_replay = viewer_app.load_replay
@@ -524,6 +526,54 @@ def test_live_run_is_followed_until_the_user_scrubs_back(
         served.close()
     assert policies and set(policies) == {os.SCHED_IDLE}, policies
     assert os.sched_getscheduler(0) == os.SCHED_OTHER
+
+
+def test_a_page_opened_later_shows_the_live_run_as_it_is_now(run_folder: Path, tmp_path):
+    """A page opened while no page followed the run reads it afresh: not the rows the
+    viewer had when the last page left, and not 'running' once it has finished."""
+    from emorl.mind.behaviours import BEHAVIOURS
+
+    schema = records.rollout_schema(BEHAVIOURS, n_lamps=3)
+    rows = _steps_as_values(records.load_rollout(run_folder), schema)
+    live = create_run_folder(tmp_path / "live")
+    for name in (folders.CONFIG_FILE, folders.METADATA_FILE, folders.MODEL_FILE):
+        shutil.copy(run_folder / name, live / name)
+    writer = RolloutWriter([live], [schema], chunk_rows=LIVE_CHUNK)
+    for row in rows[: 2 * LIVE_CHUNK]:
+        writer.append(row)
+    served = serve(live, port=0)
+    try:
+        assert served.replay.n == 2 * LIVE_CHUNK
+        for row in rows[2 * LIVE_CHUNK : 4 * LIVE_CHUNK]:  # written with no page open
+            writer.append(row)
+        first = ProtocolPage(served.url)
+        view = served.view(timeout=LOAD_TIMEOUT_MS / 1000)
+        assert view.replay.n == 4 * LIVE_CHUNK and view.following
+        first.close()
+        assert _wait(lambda: not served.views), "the first page's view stayed"
+        for row in rows[4 * LIVE_CHUNK :]:
+            writer.append(row)
+        writer.close_all()  # the run ends while no page follows it
+        second = ProtocolPage(served.url)
+        try:
+            view = served.view(timeout=LOAD_TIMEOUT_MS / 1000)
+            assert view.replay.n == len(rows) and not view.replay.running
+            assert not view.following
+        finally:
+            second.close()
+    finally:
+        served.close()
+
+
+def test_only_a_thread_that_may_come_back_goes_idle():
+    """Linux refuses an ordinary user's way back from SCHED_IDLE unless RLIMIT_NICE admits
+    its nice value; a viewer that went idle there would stay idle, lock and all."""
+    assert may_leave_idle(euid=0, nice_limit=0, nice=0)  # root
+    assert not may_leave_idle(euid=1000, nice_limit=0, nice=0)  # the default limit
+    assert not may_leave_idle(euid=1000, nice_limit=0, nice=19)
+    assert may_leave_idle(euid=1000, nice_limit=20, nice=0)  # nice 0 admitted
+    assert not may_leave_idle(euid=1000, nice_limit=10, nice=5)  # only nice >= 10
+    assert may_leave_idle(euid=1000, nice_limit=resource.RLIM_INFINITY, nice=0)
 
 
 def test_launch_background_serves_the_run(run_folder: Path):

@@ -208,6 +208,14 @@ class View:
         self.style = app.style
         self.trial = app.trial
         self.replay = app.replay
+        if self.replay.status.get("state") == records.STATE_RUNNING:
+            # Live when it was read: as far as it is now, not as far as the last page read
+            # it (no page may have followed it since, and it may have ended meanwhile).
+            with contextlib.suppress(RunFolderError):
+                self.replay = load_replay(
+                    self.trial.folder, model=(self.replay.model, self.replay.model_xml)
+                )
+                app.replay = self.replay
         self.frame = 0
         self.playing = False
         self.speed = self.style.playback.default_speed
@@ -757,8 +765,7 @@ class View:
 
     def _follow_loop(self, generation: int, folder: Path) -> None:
         """Reload the run whenever it writes; stops once it finished or failed."""
-        watcher = RunWatcher(folder)
-        watcher.changed()
+        watcher = RunWatcher(folder)  # unprimed: its first poll reloads, so no write is missed
         while not self._stop.wait(self.style.playback.follow_poll_seconds):
             if generation != self._generation:
                 return

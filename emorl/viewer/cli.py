@@ -110,8 +110,9 @@ def view(options: ViewOptions) -> None:
     from emorl.viewer.live import idle_priority, normal_priority, wait_for_rows
     from emorl.viewer.style import PlaybackStyle
 
-    if options.background and not idle_priority():
-        os.nice(NICE_FALLBACK)
+    if options.background and not idle_priority() and not hasattr(os, "SCHED_IDLE"):
+        os.nice(NICE_FALLBACK)  # (an ordinary user, on Linux, waits at normal priority:
+        # nice could not be undone either, and the wait's one poll a second costs nothing)
     path = options.path
     try:
         if options.follow and options.export is None and not (path / SWEEP_FILE).is_file():

@@ -123,13 +123,33 @@ def _all_threads() -> list[int]:
     return [int(t.name) for t in tasks.iterdir()] if tasks.is_dir() else [0]
 
 
+NICE_CEILING = 20
+"""Linux's RLIMIT_NICE arithmetic: a limit of L lets a thread reach nice 20 - L."""
+
+
+def may_leave_idle(euid: int, nice_limit: int, nice: int) -> bool:
+    """Whether a thread may switch from SCHED_IDLE back to normal scheduling: root may;
+    anyone else only where RLIMIT_NICE admits the thread's nice value (sched(7)). The
+    default limit, 0, admits none, so an ordinary user who went idle would stay idle."""
+    unlimited = nice_limit < 0  # RLIM_INFINITY
+    return euid == 0 or unlimited or nice >= NICE_CEILING - nice_limit
+
+
+def _may_leave_idle() -> bool:
+    import resource  # Unix only, and needed only where SCHED_IDLE exists
+
+    soft, _ = resource.getrlimit(resource.RLIMIT_NICE)
+    return may_leave_idle(os.geteuid(), soft, os.getpriority(os.PRIO_PROCESS, 0))
+
+
 def idle_priority() -> bool:
-    """Run only on CPU time nobody else wants (Linux SCHED_IDLE); False where unsupported.
+    """Run only on CPU time nobody else wants (Linux SCHED_IDLE); False where unsupported,
+    or where this user could not come back from it (`may_leave_idle`).
 
     Stronger than nice: a niced process still takes a share of a busy core, and a
     run's loop is CPU-bound. Threads started later inherit the policy.
     """
-    if not hasattr(os, "SCHED_IDLE"):
+    if not hasattr(os, "SCHED_IDLE") or not _may_leave_idle():
         return False
     for tid in _all_threads():
         os.sched_setscheduler(tid, os.SCHED_IDLE, os.sched_param(_PRIORITY))
@@ -140,8 +160,8 @@ def thread_priority(idle: bool) -> None:
     """The calling thread alone on SCHED_IDLE (or back to normal): a viewer that follows a
     run reloads its rows at idle priority while its server answers the page at normal
     priority (nothing where unsupported)."""
-    if not hasattr(os, "SCHED_IDLE"):
-        return
+    if not hasattr(os, "SCHED_IDLE") or (idle and not _may_leave_idle()):
+        return  # a thread that could not come back would hold the page's lock at idle
     policy = os.SCHED_IDLE if idle else os.SCHED_OTHER
     with contextlib.suppress(PermissionError):
         os.sched_setscheduler(0, policy, os.sched_param(_PRIORITY))
