@@ -598,8 +598,10 @@ def test_sweep_switches_runs_without_restarting(sweep: Path):
         port = viewer.app.server.get_port()
         assert viewer.trial.condition == "learned" and viewer.trial.seed == 1
         assert viewer._condition.options == ("learned", "random")
+        viewer._set_trail(123.0)  # the user's trail length carries over to the next trial
         viewer.select("random", 1)
         assert viewer.replay.folder == sweep / "random-1"
+        assert viewer.scene.trail_seconds == 123.0
         assert not viewer.plots.handles["q"].visible, "a random controller has no Q values"
         viewer.set_frame(viewer.replay.n - 1)
         x, y, _ = _recorded_pose(sweep / "random-1")[-1]
@@ -1073,6 +1075,16 @@ def test_other_seeds_overlay_the_energy_and_reward_plots(sweep: Path, browser, t
             assert "seed 2" in [s["label"] for s in viewer.plots.handles["reward"].series]
             assert viewer.overlay("7") == [2]
             assert "not a seed of learned" in viewer._notice.content
+            assert viewer.overlay("") == [] and viewer._overlay.value == ""
+            box = (  # viser's label names no input: the input in the label's row
+                page.locator("label", has_text="Overlay seeds")
+                .locator("xpath=ancestor::div[contains(@class, 'mantine-Flex-root')][1]")
+                .locator("input")
+            )
+            box.press_sequentially("2 ", delay=150)  # as the user types: every key is sent
+            assert _wait(lambda: sorted(viewer.plots.overlays) == [2], timeout=10.0)
+            time.sleep(SETTLE_S)
+            assert box.input_value() == "2 ", "the box was rewritten under the user's keys"
             viewer.set_frame(viewer.replay.n // 2)
             page.get_by_role("tab", name="Energy & learning").click()
             page.wait_for_function(
@@ -1170,6 +1182,29 @@ def test_the_sweep_page_lists_the_claims_and_opens_their_trials(paper_sweep, bro
             assert _wait(lambda: viewer.trial.condition == wanted, timeout=10.0), wanted
     finally:
         served.close()
+
+
+def test_a_claim_opens_the_first_seed_that_is_written(paper_sweep: Path, tmp_path):
+    """In a sweep under way a condition's first seed may not be written yet: the claim
+    opens the next one, and says so only where none can be shown."""
+    copy = tmp_path / "sweep"
+    shutil.copytree(paper_sweep, copy)
+    plan = json.loads((copy / folders.SWEEP_FILE).read_text())
+    unwritten = next(t for t in plan["trials"] if t["condition"] == "random" and t["seed"] == 0)
+    shutil.rmtree(copy / unwritten["folder"])
+    with _served_view(copy) as viewer:
+        first = next(iter(viewer.claims))
+        viewer.open_claim(first, "condition b")
+        assert (viewer.trial.condition, viewer.trial.seed) == ("random", 1)
+        assert "showing random" in viewer._notice.content
+        for t in plan["trials"]:
+            if t["condition"] == "random" and t["seed"] == 1:
+                shutil.rmtree(copy / t["folder"])
+        viewer.open_claim(first, "condition a")
+        shown = viewer.trial
+        viewer.open_claim(first, "condition b")
+        assert viewer.trial == shown, "it left the trial shown for one it could not read"
+        assert "no trial of random can be shown yet" in viewer._notice.content
 
 
 def test_a_drag_on_one_plot_zooms_every_plot_and_a_double_click_unzooms(

@@ -104,6 +104,11 @@ class ViewerStyle:
     playback: PlaybackStyle = PlaybackStyle()
 
 
+_PYPLOT = threading.Lock()
+"""One figure drawn at a time: GUI callbacks run on viser's thread pool, and two pages (or
+two clicks) drawing the learning curves at once would share pyplot's state."""
+
+
 class ViewerApp:
     """A running viewer on a run folder or a sweep (see `serve`): the server, and one
     `View` per connected page."""
@@ -318,8 +323,9 @@ class View:
             steps = round(amount / self.replay.dt) if isinstance(amount, float) else amount
             self._show(self.frame + steps, user=True)
 
-    def select(self, condition: str, seed: int) -> None:
-        """Switch to another trial of the sweep, without restarting the server."""
+    def select(self, condition: str, seed: int) -> bool:
+        """Switch to another trial of the sweep, without restarting the server; False (and
+        a notice saying why) where that trial cannot be read."""
         trial = self.target.trial(condition, seed)
         try:
             replay = load_replay(trial.folder)
@@ -327,7 +333,7 @@ class View:
         except RunFolderError as error:
             self._note(str(error))
             self._sync_picker()  # the pickers go back to the run still shown
-            return
+            return False
         with self._lock:
             now = float(self.replay.time[self.frame])  # the other trial opens at this time
             self._generation += 1
@@ -335,8 +341,10 @@ class View:
                 self.plots.set_overlays({})
                 self._overlay.value = ""
             self.trial, self.replay = trial, replay
+            trail = self.scene.trail_seconds  # the user's trail length carries over
             self.scene.remove()
             self.scene = ReplayScene(self.client, replay, self.style.scene)
+            self.scene.trail_seconds = trail
             self._clickable()
             self.inspected = None
             self.plots.set_replay(replay)
@@ -345,10 +353,13 @@ class View:
             self._note("")
             self._show(self._frame_at(now) if not self.following else self._start_frame(), False)
         self._start_follower()
+        return True
 
-    def overlay(self, text: str) -> list[int]:
+    def overlay(self, text: str, typed: bool = False) -> list[int]:
         """Draw the energy and reward of other seeds of the shown condition (seed numbers
-        in `text`, e.g. "1 3") faint on those plots; returns the seeds overlaid."""
+        in `text`, e.g. "1 3") faint on those plots; returns the seeds overlaid. `typed`:
+        the text is the box's as the user types it, so the box is left as it is, and a
+        newer keystroke's text wins over this one's."""
         seeds, known = [], set(self.target.seeds(self.trial.condition))
         for word in text.replace(",", " ").split():
             if not word.isdigit() or int(word) not in known:
@@ -364,11 +375,13 @@ class View:
                 self._note(f"overlay: {error}")
                 return sorted(self.plots.overlays)
         with self._lock:
+            if typed and text != self._overlay.value:  # typed on meanwhile: that one counts
+                return sorted(self.plots.overlays)
             self.plots.set_overlays(overlays)
             self._plots_dirty = True
             self._note("")
             shown = " ".join(map(str, seeds))
-            if self._overlay.value != shown:
+            if not typed and self._overlay.value != shown:
                 self._overlay.value = shown
         return seeds
 
@@ -495,7 +508,7 @@ class View:
         @self._overlay.on_update
         def _(event: viser.GuiEvent) -> None:
             if event.client is not None:
-                self.overlay(self._overlay.value)
+                self.overlay(self._overlay.value, typed=True)
 
         @self._condition.on_update
         def _(event: viser.GuiEvent) -> None:
@@ -537,15 +550,14 @@ class View:
             curves.on_click(lambda event: self._show_curves(event.client))
 
     def open_claim(self, claim: str, side: str = "condition a") -> None:
-        """Show the first seed of a claim's condition a (or b, `CLAIM_SIDES`), so its trials
-        are one dropdown away; the notice names the claim's comparison."""
+        """Show the first readable seed of a claim's condition a (or b, `CLAIM_SIDES`), so
+        its trials are one dropdown away; the notice names the claim's comparison."""
         chosen = self.claims[claim]
         condition = chosen.a if side == CLAIM_SIDES[0] else chosen.b
-        seeds = self.target.seeds(condition)
-        if not seeds:
-            self._note(f"no trials of {condition}")
+        # The first seed that can be read: in a sweep under way, some are not written yet.
+        if not any(self.select(condition, seed) for seed in self.target.seeds(condition)):
+            self._note(f"no trial of {condition} can be shown yet")
             return
-        self.select(condition, seeds[0])
         self._sync_picker()
         self._note(f"{claim}: {chosen.a} vs {chosen.b}; showing {condition}")
 
@@ -559,7 +571,7 @@ class View:
 
         from emorl.experiments.report import learning_curves
 
-        with tempfile.TemporaryDirectory() as tmp:
+        with _PYPLOT, tempfile.TemporaryDirectory() as tmp:  # pyplot is one state per process
             image = np.asarray(Image.open(learning_curves(self._sweep_data, Path(tmp))))
         with client.gui.add_modal("Learning curves (mean, 95 % CI over seeds)") as modal:
             client.gui.add_image(image[..., :3])
