@@ -617,6 +617,54 @@ def test_sweep_switches_runs_without_restarting(sweep: Path):
         assert viewer.app.server.get_port() == port
 
 
+def test_of_two_quick_picks_the_last_is_shown_whichever_loads_first(sweep: Path, monkeypatch):
+    """Trial picks run on viser's thread pool side by side; a slow load of an earlier pick
+    must not replace the later one, and the pickers must say what is shown."""
+    from emorl.viewer import app as viewer_app
+
+    load_replay = viewer_app.load_replay
+
+    def slow_for_random(folder, *args, **kwargs):
+        if folder.name == "random-1":
+            time.sleep(2.0)
+        return load_replay(folder, *args, **kwargs)
+
+    monkeypatch.setattr(viewer_app, "load_replay", slow_for_random)
+    with _served_view(sweep) as viewer:
+        earlier = threading.Thread(target=viewer.select, args=("random", 1))
+        earlier.start()
+        time.sleep(0.5)
+        assert viewer.select("learned", 2)  # the later pick, loaded first
+        earlier.join()
+        assert viewer.replay.folder == sweep / "learned-2"
+        assert (viewer._condition.value, viewer._seed.value) == ("learned", "2")
+
+
+@pytest.mark.filterwarnings("ignore:Queued a .* on a closed connection")
+def test_a_page_closed_while_its_view_is_built_leaves_no_view(run_folder: Path, monkeypatch):
+    from emorl.viewer import app as viewer_app
+
+    built = threading.Event()
+    aim = viewer_app.View._aim_camera
+
+    def slow_aim(self):  # the build takes a while, as on a busy machine
+        time.sleep(1.5)
+        aim(self)
+        built.set()
+
+    monkeypatch.setattr(viewer_app.View, "_aim_camera", slow_aim)
+    served = serve(run_folder, port=0)
+    try:
+        page = ProtocolPage(served.url)
+        time.sleep(0.5)
+        page.close()  # closed before its view is ready
+        assert built.wait(timeout=30.0)
+        time.sleep(1.0)
+        assert not served.views, "a view of a closed page was kept (and its threads ran on)"
+    finally:
+        served.close()
+
+
 # --------------------------------------------------------------------------- browser
 
 

@@ -136,6 +136,8 @@ class ViewerApp:
         self.views: dict[int, View] = {}
         """The connected pages' views, by viser client id, in the order they connected."""
         self._views_changed = threading.Condition()
+        self._gone: set[int] = set()
+        """Pages that closed before their view was built."""
         self._stop = threading.Event()
         check_model(replay)
         self.server = _quiet_server(host, port)
@@ -188,12 +190,18 @@ class ViewerApp:
             client.gui.add_markdown(f"**emorl could not build this page:** {message}")
             raise
         with self._views_changed:
-            self.views[client.client_id] = view
+            gone = client.client_id in self._gone
+            if not gone:
+                self.views[client.client_id] = view
             self._views_changed.notify_all()
+        if gone:  # the page closed while its view was built: nothing to show it to
+            view.close()
 
     def _disconnect(self, client: viser.ClientHandle) -> None:
         with self._views_changed:
             view = self.views.pop(client.client_id, None)
+            if view is None:  # still being built (`_connect` closes it when done)
+                self._gone.add(client.client_id)
             self._views_changed.notify_all()
         if view is not None:
             view.close()
@@ -232,16 +240,20 @@ class View:
         self._stop = threading.Event()
         self._plots_dirty = True
         self._generation = 0
-        client.scene.set_up_direction("+z")
-        client.gui.configure_theme(control_width="large", show_share_button=False)
-        self.scene = ReplayScene(client, self.replay, self.style.scene)
-        self._clickable()
-        self._aim_camera()
-        self._build_gui()
-        self._show(self._start_frame(), user=False)
-        self._threads = [threading.Thread(target=self._play_loop, daemon=True)]
-        self._threads[0].start()
-        self._start_follower()
+        self._picks = 0
+        """Trial picks so far (`select`): a load that a newer pick overtook is dropped."""
+        self._threads: list[threading.Thread] = []
+        with self._lock:  # the widgets answer as soon as they exist: not before all do
+            client.scene.set_up_direction("+z")
+            client.gui.configure_theme(control_width="large", show_share_button=False)
+            self.scene = ReplayScene(client, self.replay, self.style.scene)
+            self._clickable()
+            self._aim_camera()
+            self._build_gui()
+            self._show(self._start_frame(), user=False)
+            self._threads.append(threading.Thread(target=self._play_loop, daemon=True))
+            self._threads[0].start()
+            self._start_follower()
 
     # ------------------------------------------------------------------ public
 
@@ -325,16 +337,24 @@ class View:
 
     def select(self, condition: str, seed: int) -> bool:
         """Switch to another trial of the sweep, without restarting the server; False (and
-        a notice saying why) where that trial cannot be read."""
+        a notice saying why) where that trial cannot be read, or where a newer pick came
+        while it loaded (two quick picks: the last one is shown, whichever loads first)."""
         trial = self.target.trial(condition, seed)
+        with self._lock:
+            self._picks += 1
+            pick = self._picks
         try:
             replay = load_replay(trial.folder)
             check_model(replay)
         except RunFolderError as error:
-            self._note(str(error))
-            self._sync_picker()  # the pickers go back to the run still shown
+            with self._lock:
+                if pick == self._picks:
+                    self._note(str(error))
+                    self._sync_picker()  # the pickers go back to the run still shown
             return False
         with self._lock:
+            if pick != self._picks:
+                return False
             now = float(self.replay.time[self.frame])  # the other trial opens at this time
             self._generation += 1
             if trial.condition != self.trial.condition:  # overlays are seeds of one condition
@@ -352,7 +372,8 @@ class View:
             self._sync_run_widgets()
             self._note("")
             self._show(self._frame_at(now) if not self.following else self._start_frame(), False)
-        self._start_follower()
+            self._sync_picker()
+            self._start_follower()
         return True
 
     def overlay(self, text: str, typed: bool = False) -> list[int]:
@@ -558,7 +579,6 @@ class View:
         if not any(self.select(condition, seed) for seed in self.target.seeds(condition)):
             self._note(f"no trial of {condition} can be shown yet")
             return
-        self._sync_picker()
         self._note(f"{claim}: {chosen.a} vs {chosen.b}; showing {condition}")
 
     def _show_curves(self, client: viser.ClientHandle | None) -> None:
