@@ -23,6 +23,7 @@ from PIL import Image
 
 from emorl.experiments import folders, records
 from emorl.experiments.config import RunConfig, replace
+from emorl.experiments.process import _process_start
 from emorl.experiments.records import RolloutWriter, RunFolderError, create_run_folder
 from emorl.experiments.run import run
 from emorl.viewer import launch_background
@@ -563,6 +564,48 @@ def test_a_page_opened_later_shows_the_live_run_as_it_is_now(run_folder: Path, t
             second.close()
     finally:
         served.close()
+
+
+def test_a_followed_run_whose_process_dies_without_a_word_reads_as_stopped(
+    run_folder: Path, tmp_path
+):
+    """A run killed between two writes leaves its files as they were: the follower notices
+    the dead process itself, reloads once and stops following."""
+    from emorl.experiments.process import writer
+    from emorl.mind.behaviours import BEHAVIOURS
+
+    schema = records.rollout_schema(BEHAVIOURS, n_lamps=3)
+    rows = _steps_as_values(records.load_rollout(run_folder), schema)
+    live = create_run_folder(tmp_path / "live")
+    for name in (folders.CONFIG_FILE, folders.METADATA_FILE, folders.MODEL_FILE):
+        shutil.copy(run_folder / name, live / name)
+    run = RolloutWriter([live], [schema], chunk_rows=LIVE_CHUNK)
+    for row in rows[: 2 * LIVE_CHUNK]:
+        run.append(row)
+    child = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(120)"])
+    try:  # the run's process, as status.json names it, is the child
+        status = records.read_status(live)
+        mine = writer()
+        assert all(status[k] == v for k, v in mine.items())
+        theirs = {**mine, "pid": child.pid, "start": _process_start(child.pid)}
+        (live / folders.STATUS_FILE).write_text(json.dumps({**status, **theirs}))
+        served = serve(live, port=0, style=ViewerStyle(playback=PlaybackStyle(
+            follow_poll_seconds=LIVE_POLL_S)))  # fmt: skip
+        try:
+            page = ProtocolPage(served.url)
+            view = served.view(timeout=LOAD_TIMEOUT_MS / 1000)
+            assert view.following and view.replay.running
+            time.sleep(4 * LIVE_POLL_S)  # the follower's first poll has read the files
+            child.kill()
+            child.wait()
+            assert _wait(lambda: not view.following, timeout=10.0), "still following"
+            assert not view.replay.running and "stopped" in view._notice.content
+            page.close()
+        finally:
+            served.close()
+    finally:
+        child.kill()
+        child.wait()
 
 
 def test_only_a_thread_that_may_come_back_goes_idle():

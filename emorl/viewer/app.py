@@ -801,14 +801,17 @@ class View:
         while not self._stop.wait(self.style.playback.follow_poll_seconds):
             if generation != self._generation:
                 return
-            if not watcher.changed():
+            # Unchanged files, and its process alive: nothing new. A process that died
+            # without a last write (killed) is noticed here, and the run reloaded as stopped.
+            if not watcher.changed() and self.replay.running:
                 continue
             try:
                 if self.app.reload_at_idle:  # the heavy part, reading the rows, at idle priority
                     thread_priority(idle=True)
                 replay = load_replay(folder, model=(self.replay.model, self.replay.model_xml))
-            except RunFolderError as error:
+            except RunFolderError as error:  # mid-write, say: the next poll tries again
                 self._note(f"could not reload: {error}")
+                watcher.forget()
                 continue
             finally:  # never hold the lock at idle priority: the page would wait on it
                 if self.app.reload_at_idle:

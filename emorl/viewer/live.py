@@ -65,6 +65,10 @@ class RunWatcher:
         self._last = signature
         return True
 
+    def forget(self) -> None:
+        """The next call says changed: a reload that failed is tried again."""
+        self._last = None
+
 
 def _peek_status(path: Path) -> dict[str, Any] | None:
     """status.json as a dict, or None while it is missing or unreadable."""
