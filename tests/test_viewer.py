@@ -657,6 +657,13 @@ def test_sweep_switches_runs_without_restarting(sweep: Path):
         assert viewer.replay.folder == sweep / "learned-2"
         assert "does not exist" in viewer._notice.content
         assert (viewer._condition.value, viewer._seed.value) == ("learned", "2")
+        # The Q plot, hidden for a baseline, shows the window of the time it comes back at.
+        viewer.select("random", 1)
+        viewer.set_frame(viewer.replay.n - 1)
+        viewer.select("learned", 1)
+        with viewer._lock:
+            viewer._refresh_plots()
+            assert tuple(viewer.plots.handles["q"].scales["x"]["range"]) == viewer.plots.span
         assert viewer.app.server.get_port() == port
 
 

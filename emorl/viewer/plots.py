@@ -394,6 +394,9 @@ class PlotPanel:
         self.extra = self._extra(replay)
         self.handles: dict[str, viser.GuiUplotHandle] = {}
         self.ranges: dict[str, tuple[float, float] | None] = {}
+        self.spans: dict[str, tuple[float, float]] = {}
+        """The x span each plot was last sent: a plot hidden meanwhile (Q, for a baseline)
+        missed the windows that passed, and gets its own when it shows again."""
         self._sent: tuple | None = None
         """What the plots last drew (`_drawn`): a refresh that would draw the same sends
         nothing."""
@@ -406,6 +409,7 @@ class PlotPanel:
                     chart = self.charts[key]
                     data = chart_data(replay, chart, self.extra, index, 0, self.style)
                     self.ranges[key] = y_range(chart, data)
+                    self.spans[key] = self.span
                     self.handles[key] = server.gui.add_uplot(
                         data=data,
                         series=chart_series(chart, self.style),
@@ -467,6 +471,7 @@ class PlotPanel:
                 handle.title = chart.title
                 handle.axes = chart_axes(chart)
                 handle.scales = chart_scales(chart, self.ranges.get(key), self.span)
+                self.spans[key] = self.span
         self.charts = charts
         self.handles["q"].visible = has_q(replay)
         self._sent = None
@@ -504,15 +509,14 @@ class PlotPanel:
         if drawn == self._sent:
             return
         self._sent = drawn
-        paged = span != self.span
         with self.server.atomic():
             for key, chart in self.charts.items():
                 handle = self.handles[key]
                 if handle.visible:
                     data = chart_data(replay, chart, self.extra, index, frame, self.style)
                     wanted = y_range(chart, data)
-                    if paged or wanted != self.ranges.get(key):  # a new window or y range
-                        self.ranges[key] = wanted
+                    if span != self.spans.get(key) or wanted != self.ranges.get(key):
+                        self.ranges[key], self.spans[key] = wanted, span  # a new window or y
                         handle.scales = chart_scales(chart, wanted, span)
                     handle.data = data
         self.span = span  # last: `span` is what every plot already shows
