@@ -1105,6 +1105,22 @@ def test_a_video_clip_renders_the_replay_from_and_to_a_time(run_folder: Path, tm
     assert not (tmp_path / "b.mp4").exists() and not (tmp_path / "b.html").exists()
 
 
+def test_a_clip_is_drawn_in_its_style_and_from_the_last_frame_has_that_frame(
+    run_folder: Path, tmp_path
+):
+    import imageio_ffmpeg
+
+    from emorl.viewer.video import VideoStyle, render_clip
+
+    end = float(records.load_rollout(run_folder).column("time").to_numpy()[-1])
+    out = render_clip(run_folder, tmp_path / "end.mp4", start=end,
+                      style=VideoStyle(width=320, height=240, fps=10.0))  # fmt: skip
+    reader = imageio_ffmpeg.read_frames(str(out))
+    assert next(reader)["size"] == (320, 240)
+    frames = list(reader)
+    assert len(frames) == 1, "from the last frame on, the clip is that frame"
+
+
 def test_a_clip_killed_while_rendering_leaves_no_file(run_folder: Path, tmp_path):
     """`kill` stops a clip's render as Ctrl-C does: one line, and neither the clip nor its
     unfinished temporary file is left behind."""

@@ -11,6 +11,7 @@ emorl keeps MuJoCo's rendering off (`MUJOCO_GL=disable`) everywhere else.
 from __future__ import annotations
 
 import dataclasses
+import json
 import os
 import signal
 import subprocess
@@ -69,7 +70,8 @@ def render_clip(
     """Render the replay of a run (a sweep's first trial) from `start` to `stop` simulated
     seconds (the end if None) into an MP4 file, in a child process with OpenGL on."""
     check_clip(path, out, start, stop, overwrite)
-    command = [sys.executable, "-m", "emorl.viewer.video", str(path), str(out), str(start)]
+    look = json.dumps(dataclasses.asdict(style))  # the child draws as the caller asked
+    command = [sys.executable, "-m", "emorl.viewer.video", look, str(path), str(out), str(start)]
     command += [] if stop is None else [str(stop)]
     env = {**os.environ, "MUJOCO_GL": VIDEO_GL, "PYOPENGL_PLATFORM": VIDEO_GL}
     child = subprocess.Popen(
@@ -135,6 +137,8 @@ def _render(path: Path, out: Path, start: float, stop: float | None, style: Vide
     option = mujoco.MjvOption()
     option.flags[mujoco.mjtVisFlag.mjVIS_RANGEFINDER] = False  # 40 IR rays would hide the robot
     times = np.arange(start, stop, 1.0 / style.fps)
+    if times.size == 0:  # from the last frame, or a span shorter than one frame: that frame
+        times = np.array([start])
     rows = np.clip(np.searchsorted(replay.time, times), 0, replay.n - 1)
     temp = out.with_name(f".{out.name}.{os.getpid()}.tmp.mp4")
     renderer = mujoco.Renderer(model, style.height, style.width)
@@ -169,10 +173,10 @@ def _stop(signum: int, frame: object) -> None:
 
 if __name__ == "__main__":
     signal.signal(signal.SIGTERM, _stop)
-    args = sys.argv[1:]
+    look, *args = sys.argv[1:]
     try:
-        _render(Path(args[0]), Path(args[1]), float(args[2]),
-                float(args[3]) if len(args) > 3 else None, VideoStyle())  # fmt: skip
+        stop = float(args[3]) if len(args) > 3 else None
+        _render(Path(args[0]), Path(args[1]), float(args[2]), stop, VideoStyle(**json.loads(look)))
     except (RunFolderError, ValueError, OSError) as error:
         sys.exit(" ".join(str(error).split()))
     except KeyboardInterrupt:
