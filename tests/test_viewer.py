@@ -944,6 +944,14 @@ def test_the_keyboard_plays_steps_and_jumps(viewer: ViewerApp, browser, tmp_path
         assert _wait(lambda: app.frame == 102, timeout=10.0), app.frame
         page.keyboard.press("ArrowLeft")
         assert _wait(lambda: app.frame == 101, timeout=10.0), app.frame
+        for _ in range(5):  # quicker than viser sends: each press still counts
+            page.keyboard.press("ArrowRight")
+        assert _wait(lambda: app.frame == 106, timeout=10.0), app.frame
+        time.sleep(SETTLE_S)
+        assert app.frame == 106, "a press counted twice"
+        for _ in range(5):
+            page.keyboard.press("ArrowLeft")
+        assert _wait(lambda: app.frame == 101, timeout=10.0), app.frame
         time.sleep(SETTLE_S)
         assert _view_change(page, before, page.screenshot()) < MOVED, "the arrows turned it"
         second = round(1.0 / app.replay.dt)

@@ -242,6 +242,8 @@ class View:
         self._generation = 0
         self._picks = 0
         """Trial picks so far (`select`): a load that a newer pick overtook is dropped."""
+        self._presses: dict[str, int] = {}
+        """Arrow-key presses counted so far by the page, per step (`_seek_click`)."""
         self._threads: list[threading.Thread] = []
         with self._lock:  # the widgets answer as soon as they exist: not before all do
             client.scene.set_up_direction("+z")
@@ -328,12 +330,13 @@ class View:
             camera.position = position
             camera.look_at = look_at
 
-    def nudge(self, option: str) -> None:
-        """Move by one of STEP_OPTIONS: control steps (int) or simulated seconds (float)."""
+    def nudge(self, option: str, times: int = 1) -> None:
+        """Move by one of STEP_OPTIONS (control steps, an int, or simulated seconds, a
+        float), `times` over."""
         amount = STEP_OPTIONS[option]
         with self._lock:
             steps = round(amount / self.replay.dt) if isinstance(amount, float) else amount
-            self._show(self.frame + steps, user=True)
+            self._show(self.frame + times * steps, user=True)
 
     def select(self, condition: str, seed: int) -> bool:
         """Switch to another trial of the sweep, without restarting the server; False (and
@@ -690,9 +693,13 @@ class View:
         plots share their x range (`PlotPanel.span`), so a fraction of the width names one
         time."""
         words = value.split("|")[:-1]  # the last word counts the clicks
-        if words[:1] == ["key"]:  # an arrow key (`plots.ARROW_STEPS`)
-            if len(words) == 2 and words[1] in STEP_OPTIONS:
-                self.nudge(words[1])
+        if words[:1] == ["key"]:  # an arrow key (`plots.ARROW_STEPS`), and its presses so far
+            if len(words) == 3 and words[1] in STEP_OPTIONS and words[2].isdigit():
+                count = int(words[2])  # quick presses reach us as one message: count them
+                presses = count - self._presses.get(words[1], 0)
+                self._presses[words[1]] = count
+                if presses > 0:
+                    self.nudge(words[1], presses)
             return
         try:
             fractions = [float(w) for w in words if w not in ("zoom", "unzoom")]

@@ -90,7 +90,7 @@ PAGE_SCRIPT = (
     for (let k = 0; label && k < 6 && !input; k++) {
       row = row.parentElement; if (!row) break; input = row.querySelector('input'); }
     return input ? {input, row} : null; };
-  let clicks = 0, start = null, dragged = false;
+  let clicks = 0, start = null, dragged = false; const presses = {};
   const over = event => event.target.closest && event.target.closest('.uplot .u-over');
   const at = (o, event) => { const r = o.getBoundingClientRect();
     return Math.min(1, Math.max(0, (event.clientX - r.left) / r.width)).toFixed(6); };
@@ -112,7 +112,9 @@ PAGE_SCRIPT = (
     if (t && (typing.test(t.tagName) || t.isContentEditable
               || (t.getAttribute && t.getAttribute('role') === 'slider'))) return;
     event.stopPropagation(); event.preventDefault();
-    send('key|' + arrows[event.key] + (event.shiftKey ? ' s' : '')); }, true);
+    const step = arrows[event.key] + (event.shiftKey ? ' s' : '');
+    presses[step] = (presses[step] || 0) + 1;  // viser keeps the latest of quick sends:
+    send('key|' + step + '|' + presses[step]); }, true);  // the count says how many
   setInterval(() => { const found = box();
     if (found && found.row.style.display !== 'none') found.row.style.display = 'none'; }, 300);
 })()""".replace("LABEL", SEEK_LABEL)
