@@ -1361,3 +1361,7 @@ def test_a_drag_on_one_plot_zooms_every_plot_and_a_double_click_unzooms(
         assert _wait(lambda: app.plots.zoom is None, timeout=10.0), "the double-click kept it"
         assert _wait(lambda: app.plots.span[1] - app.plots.span[0] > wanted[1] - wanted[0])
         page.screenshot(path=str(tmp_path / "unzoomed.png"))
+        app.zoom(wanted)  # moving the plot window unzooms too, and the notice goes with it
+        assert "plots zoomed" in app._notice.content
+        app._set_plot_window(30.0)
+        assert app.plots.zoom is None and app._notice.content == ""

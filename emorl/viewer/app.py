@@ -676,7 +676,8 @@ class View:
 
     def _set_plot_window(self, seconds: float) -> None:
         with self._lock:
-            self.plots.set_zoom(None)
+            if self.plots.zoom is not None:
+                self.zoom(None)  # and its notice goes with it
             self.plots.window_seconds = float(seconds)
             self._plots_dirty = True
 
