@@ -1329,6 +1329,27 @@ def test_a_claim_opens_the_first_seed_that_is_written(paper_sweep: Path, tmp_pat
         assert "no trial of random can be shown yet" in viewer._notice.content
 
 
+def test_a_line_hidden_from_a_legend_stays_hidden_when_the_window_moves(viewer: ViewerApp, browser):
+    """New scales make viser rebuild a chart with every line shown; the page hides again
+    what the user hid (by plot and line), and shows it when it is clicked again."""
+    off = (  # the first plot's second legend entry (the first is time): hidden?
+        "() => document.querySelector('.uplot').querySelectorAll('.u-legend .u-series')[1]"
+        ".classList.contains('u-off')"
+    )
+    with _viewer_page(browser, viewer) as (page, app):
+        entry = page.locator(".uplot").first.locator(".u-legend .u-series").nth(1)
+        entry.locator("th").click()
+        assert page.evaluate(off), "the click did not hide the line"
+        for window in (10.0, 20.0):  # each a new x range: the chart is rebuilt
+            app._set_plot_window(window)
+            assert _wait(lambda w=window: app.plots.window_seconds == w)
+            time.sleep(SETTLE_S)
+            assert page.evaluate(off), f"the line came back with a {window:g} s window"
+        entry.locator("th").click()
+        time.sleep(SETTLE_S)
+        assert not page.evaluate(off), "a second click did not show it again"
+
+
 def test_a_drag_on_one_plot_zooms_every_plot_and_a_double_click_unzooms(
     viewer: ViewerApp, browser, tmp_path
 ):

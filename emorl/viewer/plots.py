@@ -115,8 +115,21 @@ PAGE_SCRIPT = (
     const step = arrows[event.key] + (event.shiftKey ? ' s' : '');
     presses[step] = (presses[step] || 0) + 1;  // viser keeps the latest of quick sends:
     send('key|' + step + '|' + presses[step]); }, true);  // the count says how many
+  // A line hidden from a legend stays hidden: new scales make viser rebuild the chart,
+  // which shows every series again, so the page re-hides what the user hid, by plot title.
+  const hidden = {}, name = e => (e.querySelector('.u-label') || e).textContent.trim();
+  const plot = e => { const t = e.closest('.uplot').querySelector('.u-title');
+    return t ? t.textContent : ''; };
+  document.addEventListener('click', event => { if (!event.isTrusted) return;
+    const e = event.target.closest && event.target.closest('.u-legend .u-series');
+    if (!e) return; const set = hidden[plot(e)] = hidden[plot(e)] || new Set();
+    set.has(name(e)) ? set.delete(name(e)) : set.add(name(e)); }, true);
   setInterval(() => { const found = box();
-    if (found && found.row.style.display !== 'none') found.row.style.display = 'none'; }, 300);
+    if (found && found.row.style.display !== 'none') found.row.style.display = 'none';
+    document.querySelectorAll('.uplot .u-legend .u-series').forEach(e => {
+      const set = hidden[plot(e)], cell = e.querySelector('th');
+      if (set && set.has(name(e)) && !e.classList.contains('u-off') && cell) cell.click(); });
+  }, 300);
 })()""".replace("LABEL", SEEK_LABEL)
     .replace("DRAG_PX", str(DRAG_PX))
     .replace("ARROWS", json.dumps(ARROW_STEPS))
