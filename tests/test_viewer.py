@@ -54,7 +54,9 @@ RUN_SECONDS = 10.0
 """Long enough for seed 1's robot to leave its start and follow a wall."""
 SETTLE_S = 1.5
 """Wall time for the page to receive and draw a change (software WebGL is slow)."""
-LOAD_TIMEOUT_MS = 30_000
+LOAD_TIMEOUT_MS = 60_000
+"""How long a page may take to load or show a window: software WebGL on 2 busy cores
+took over 30 s at times. A wait, not a measurement: a page that never shows still fails."""
 SCENE_CANVAS = "canvas:not(.uplot canvas)"
 """viser's 3D canvas; the plots are canvases too."""
 LIVE_CHUNK = 100
