@@ -469,13 +469,25 @@ def _steps_as_values(table, schema) -> list[dict]:
     return out
 
 
+def _live_copy(run_folder: Path, tmp_path: Path) -> tuple[Path, RolloutWriter, list]:
+    """A run in progress made of a finished one: its folder with the finished run's
+    config, metadata and model, the real writer on it, and the rows to write."""
+    from emorl.mind.behaviours import BEHAVIOURS
+
+    schema = records.rollout_schema(BEHAVIOURS, n_lamps=3)
+    rows = _steps_as_values(records.load_rollout(run_folder), schema)
+    live = create_run_folder(tmp_path / "live")
+    for name in (folders.CONFIG_FILE, folders.METADATA_FILE, folders.MODEL_FILE):
+        shutil.copy(run_folder / name, live / name)
+    return live, RolloutWriter([live], [schema], chunk_rows=LIVE_CHUNK), rows
+
+
 def test_live_run_is_followed_until_the_user_scrubs_back(
     run_folder: Path, tmp_path: Path, monkeypatch, browser
 ):
     """Replays a finished run's rows through the real writer, as a run in progress would;
     ticking *Follow live end* in chromium follows again; the reloads run at idle CPU
     priority, the page's side at normal priority."""
-    from emorl.mind.behaviours import BEHAVIOURS
     from emorl.viewer import app as viewer_app
 
     policies = []
@@ -488,12 +500,7 @@ def test_live_run_is_followed_until_the_user_scrubs_back(
     load_replay = viewer_app.load_replay
     monkeypatch.setattr(viewer_app, "load_replay", reload)
 
-    schema = records.rollout_schema(BEHAVIOURS, n_lamps=3)
-    rows = _steps_as_values(records.load_rollout(run_folder), schema)
-    live = create_run_folder(tmp_path / "live")
-    for name in (folders.CONFIG_FILE, folders.METADATA_FILE, folders.MODEL_FILE):
-        shutil.copy(run_folder / name, live / name)
-    writer = RolloutWriter([live], [schema], chunk_rows=LIVE_CHUNK)
+    live, writer, rows = _live_copy(run_folder, tmp_path)
     waited = threading.Thread(
         target=wait_for_rows, args=(live, LIVE_POLL_S, LIVE_TIMEOUT_S, lambda _: None)
     )
@@ -534,14 +541,8 @@ def test_live_run_is_followed_until_the_user_scrubs_back(
 def test_a_page_opened_later_shows_the_live_run_as_it_is_now(run_folder: Path, tmp_path):
     """A page opened while no page followed the run reads it afresh: not the rows the
     viewer had when the last page left, and not 'running' once it has finished."""
-    from emorl.mind.behaviours import BEHAVIOURS
 
-    schema = records.rollout_schema(BEHAVIOURS, n_lamps=3)
-    rows = _steps_as_values(records.load_rollout(run_folder), schema)
-    live = create_run_folder(tmp_path / "live")
-    for name in (folders.CONFIG_FILE, folders.METADATA_FILE, folders.MODEL_FILE):
-        shutil.copy(run_folder / name, live / name)
-    writer = RolloutWriter([live], [schema], chunk_rows=LIVE_CHUNK)
+    live, writer, rows = _live_copy(run_folder, tmp_path)
     for row in rows[: 2 * LIVE_CHUNK]:
         writer.append(row)
     served = serve(live, port=0)
@@ -574,14 +575,8 @@ def test_a_followed_run_whose_process_dies_without_a_word_reads_as_stopped(
     """A run killed between two writes leaves its files as they were: the follower notices
     the dead process itself, reloads once and stops following."""
     from emorl.experiments.process import writer
-    from emorl.mind.behaviours import BEHAVIOURS
 
-    schema = records.rollout_schema(BEHAVIOURS, n_lamps=3)
-    rows = _steps_as_values(records.load_rollout(run_folder), schema)
-    live = create_run_folder(tmp_path / "live")
-    for name in (folders.CONFIG_FILE, folders.METADATA_FILE, folders.MODEL_FILE):
-        shutil.copy(run_folder / name, live / name)
-    run = RolloutWriter([live], [schema], chunk_rows=LIVE_CHUNK)
+    live, run, rows = _live_copy(run_folder, tmp_path)
     for row in rows[: 2 * LIVE_CHUNK]:
         run.append(row)
     child = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(120)"])
