@@ -59,6 +59,9 @@ LOAD_TIMEOUT_MS = 60_000
 took over 30 s at times. A wait, not a measurement: a page that never shows still fails."""
 SCENE_CANVAS = "canvas:not(.uplot canvas)"
 """viser's 3D canvas; the plots are canvases too."""
+REHIDE_TIMEOUT_MS = 10_000
+"""How long the page may take to hide a hidden line again in a rebuilt chart (it looks
+every 300 ms); past it the line has come back."""
 LIVE_CHUNK = 100
 LIVE_TIMEOUT_S = 10.0
 LIVE_POLL_S = 0.1
@@ -1018,9 +1021,12 @@ def test_the_body_wears_the_dominant_emotion_with_a_key(viewer: ViewerApp, app: 
     page = browser.new_page(viewport=VIEWPORT)
     try:
         page.goto(viewer.url)
-        _wait_for_scene(page)
+        _wait_for_scene(page)  # the key is a widget: it may arrive after the scene
+        page.wait_for_function(
+            "() => document.body.innerText.includes('body and trail:')", timeout=LOAD_TIMEOUT_MS
+        )
         text = page.evaluate("document.body.innerText")
-        assert "body and trail:" in text and all(m in text for m in EMOTION_RGB), text[:300]
+        assert all(m in text for m in EMOTION_RGB), text[:300]
     finally:
         page.close()
 
@@ -1329,6 +1335,8 @@ def test_a_claim_opens_the_first_seed_that_is_written(paper_sweep: Path, tmp_pat
 def test_a_line_hidden_from_a_legend_stays_hidden_when_the_window_moves(viewer: ViewerApp, browser):
     """New scales make viser rebuild a chart with every line shown; the page hides again
     what the user hid (by plot and line), and shows it when it is clicked again."""
+    from playwright.sync_api import TimeoutError as PlaywrightTimeout
+
     off = (  # the first plot's second legend entry (the first is time): hidden?
         "() => document.querySelector('.uplot').querySelectorAll('.u-legend .u-series')[1]"
         ".classList.contains('u-off')"
@@ -1340,8 +1348,11 @@ def test_a_line_hidden_from_a_legend_stays_hidden_when_the_window_moves(viewer: 
         for window in (10.0, 20.0):  # each a new x range: the chart is rebuilt
             app._set_plot_window(window)
             assert _wait(lambda w=window: app.plots.window_seconds == w)
-            time.sleep(SETTLE_S)
-            assert page.evaluate(off), f"the line came back with a {window:g} s window"
+            time.sleep(SETTLE_S)  # the rebuilt chart shows every line at first
+            try:  # the page re-hides it within its 300 ms poll, a busy page later
+                page.wait_for_function(off, timeout=REHIDE_TIMEOUT_MS)
+            except PlaywrightTimeout:
+                pytest.fail(f"the line came back with a {window:g} s window")
         entry.locator("th").click()
         time.sleep(SETTLE_S)
         assert not page.evaluate(off), "a second click did not show it again"
