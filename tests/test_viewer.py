@@ -61,7 +61,7 @@ SCENE_CANVAS = "canvas:not(.uplot canvas)"
 """viser's 3D canvas; the plots are canvases too."""
 REHIDE_TIMEOUT_MS = 10_000
 """How long the page may take to hide a hidden line again in a rebuilt chart (it looks
-every 300 ms); past it the line has come back."""
+every 300 ms), or to show it on a click; past it the line has come back (or stayed)."""
 LIVE_CHUNK = 100
 LIVE_TIMEOUT_S = 10.0
 LIVE_POLL_S = 0.1
@@ -1354,8 +1354,10 @@ def test_a_line_hidden_from_a_legend_stays_hidden_when_the_window_moves(viewer: 
             except PlaywrightTimeout:
                 pytest.fail(f"the line came back with a {window:g} s window")
         entry.locator("th").click()
-        time.sleep(SETTLE_S)
-        assert not page.evaluate(off), "a second click did not show it again"
+        try:
+            page.wait_for_function(f"() => !({off})()", timeout=REHIDE_TIMEOUT_MS)
+        except PlaywrightTimeout:
+            pytest.fail("a second click did not show it again")
 
 
 def test_a_drag_on_one_plot_zooms_every_plot_and_a_double_click_unzooms(
