@@ -45,8 +45,12 @@ CHROMIUM_ARGS = [
     "--no-first-run",
 ]
 DOCS_SCREENSHOT = Path(__file__).resolve().parents[1] / "docs" / "figures" / "viewer.png"
-VIEWPORT = {"width": 1600, "height": 1000}
-"""The docs screenshot's size: room for both panels and the arena between them."""
+DOCS_VIEWPORT = {"width": 1600, "height": 1000}
+"""The docs screenshot's size: room for both panels and the arena between them. Only the
+test that takes the screenshot uses it."""
+VIEWPORT = {"width": 1000, "height": 700}
+"""Every other page's size: software WebGL's cost per frame grows with the pixels, and a
+page of 1600 x 1000 made the tests that wait on redraws 2 to 3 times slower."""
 EXPORT_VIEWPORT = {"width": 800, "height": 600}
 """Software WebGL is slow; the export check only needs the canvas to draw."""
 PLOT_TITLES = ("Emotion intensities", "Feeling vs sensation", "Hormones", "Energy", "Reward")
@@ -267,7 +271,7 @@ def _plots_fit(page) -> None:
             .map(b => [b.top, b.bottom])"""
     )
     assert len(boxes) >= 3, boxes
-    assert max(bottom for _, bottom in boxes) <= VIEWPORT["height"], boxes
+    assert max(bottom for _, bottom in boxes) <= page.viewport_size["height"], boxes
     assert page.locator(".uplot .u-legend.u-live").count() >= 3, "the legends do not hover"
     shown = page.evaluate(
         """() => [...document.querySelectorAll('.uplot .u-legend tr.u-series')]
@@ -719,7 +723,7 @@ def test_a_page_closed_while_its_view_is_built_leaves_no_view(run_folder: Path, 
 
 
 def test_browser_shows_scene_plots_and_moves_the_robot(viewer: ViewerApp, browser, tmp_path):
-    page = browser.new_page(viewport=VIEWPORT)
+    page = browser.new_page(viewport=DOCS_VIEWPORT)
     try:
         page.goto(viewer.url)
         app = viewer.view(timeout=LOAD_TIMEOUT_MS / 1000)
