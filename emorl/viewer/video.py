@@ -171,6 +171,18 @@ def _stop(signum: int, frame: object) -> None:
     raise KeyboardInterrupt
 
 
+def _leave(error: str | None) -> None:
+    """End the child at once, its one-line error (if any) the last thing it wrote. A
+    normal exit runs the native libraries' teardown, and under load one of their threads
+    can abort there ("terminate called without an active exception"): that line would
+    then replace the child's own, and a finished clip would read as failed."""
+    if error is not None:
+        print(error, file=sys.stderr)
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os._exit(0 if error is None else 1)
+
+
 if __name__ == "__main__":
     signal.signal(signal.SIGTERM, _stop)
     look, *args = sys.argv[1:]
@@ -178,6 +190,7 @@ if __name__ == "__main__":
         stop = float(args[3]) if len(args) > 3 else None
         _render(Path(args[0]), Path(args[1]), float(args[2]), stop, VideoStyle(**json.loads(look)))
     except (RunFolderError, ValueError, OSError) as error:
-        sys.exit(" ".join(str(error).split()))
+        _leave(" ".join(str(error).split()))
     except KeyboardInterrupt:
-        sys.exit("the clip was stopped before its end; nothing was written")
+        _leave("the clip was stopped before its end; nothing was written")
+    _leave(None)
