@@ -289,15 +289,38 @@ def test_the_data_file_rebuilds_the_sweeps_report_byte_for_byte(tmp_path):
 
 COMMITTED = Path(__file__).resolve().parents[1] / "docs" / "results"
 """The committed reports, each beside the data file it is rebuilt from."""
-REBUILT = {"sensitivity": COMMITTED / "sensitivity"}
-"""Data file stem -> the folder of its committed report."""
+CLAIMS_PARTS = sorted((COMMITTED / "data" / "claims").glob("part-*.json"))
+"""The final claims sweep's data, one file per stretch it ran in."""
+REBUILT = {
+    "sensitivity": ([COMMITTED / "data" / "sensitivity.json"], COMMITTED / "sensitivity"),
+    "claims": (CLAIMS_PARTS, COMMITTED),
+}
+"""A committed report -> its data files and the folder it is committed in."""
 
 
-@pytest.mark.parametrize("stem", sorted(REBUILT))
-def test_the_committed_reports_rebuild_from_their_data_byte_for_byte(tmp_path, stem):
-    report(COMMITTED / "data" / f"{stem}.json", tmp_path)
-    for name in ("report.md", "report.html"):
-        assert (tmp_path / name).read_bytes() == (REBUILT[stem] / name).read_bytes(), name
+@pytest.mark.parametrize("name", sorted(REBUILT))
+def test_the_committed_reports_rebuild_from_their_data_byte_for_byte(tmp_path, name):
+    sources, committed = REBUILT[name]
+    report(sources, tmp_path)
+    for file in ("report.md", "report.html"):
+        assert (tmp_path / file).read_bytes() == (committed / file).read_bytes(), file
+
+
+def test_a_report_is_the_same_from_parts_in_any_order_and_from_their_merged_file(tmp_path):
+    """Real parts of seeds 0-4 and 10-14: a data file's JSON keys are sorted as text
+    (seed "10" before "2"), and the permutation tests' resamples depend on the order."""
+    from emorl.experiments.report import gather_parts, write_data
+
+    parts = [COMMITTED / "data" / "claims" / f"part-{p}.json" for p in ("3", "1")]
+    cfg = ReportConfig()
+    merged = write_data(gather_parts(parts, cfg), tmp_path / "merged.json", "test", cfg)
+    for name, sources in (("a", parts), ("b", parts[::-1]), ("c", [merged])):
+        report(sources, tmp_path / name)
+    for file in ("report.md", "report.html"):
+        first = (tmp_path / "a" / file).read_bytes()
+        assert first == (tmp_path / "b" / file).read_bytes() == (tmp_path / "c" / file).read_bytes()
+    seeds = [t["seed"] for t in gather_parts([merged], cfg).trials if t["condition"] == "paper"]
+    assert seeds == [0, 1, 2, 3, 4, 10, 11, 12, 13, 14], seeds
 
 
 def test_a_file_that_is_not_report_data_gets_one_line(tmp_path):

@@ -570,13 +570,31 @@ class Evidence:
     name: str
     """The sweep's name, as the report's header gives it."""
     trials: list[dict[str, Any]]
-    """Per trial in the sweep's order: condition, seed, and its summary or its error."""
+    """Per trial, by condition name and then seed (`in_order`): condition, seed, and its
+    summary or its error."""
     traces: dict[str, list[dict[str, float]]]
     """Per learner condition, claim 6's four counts on each of its recorded trials (and,
     in data files written since parts could be merged, its seed)."""
     kernels: tuple[str, ...] = ()
     """The numeric-kernel fingerprints (`emorl.experiments.kernels`) of the machines that
     ran the finished trials; empty where not known (data files written before)."""
+
+
+def in_order(trials: list[dict[str, Any]]) -> list[dict[str, Any]]:
+    """Trials by condition name, then seed, so that a report is the same byte for byte
+    from a sweep folder, from its data file (whose JSON keys are sorted as text: seed
+    "10" before "2") and from parts merged in any order. The order matters beyond the
+    tables: the permutation tests' resamples depend on it."""
+    return sorted(trials, key=lambda t: (t["condition"], int(t["seed"])))
+
+
+def _traces_in_order(traces: dict[str, list[dict[str, float]]]) -> dict[str, list]:
+    """Claim 6's counts by condition name, each condition's in seed order where they name
+    their seeds (data files written before parts could be merged do not)."""
+    return {
+        c: sorted(v, key=lambda t: int(t["seed"])) if all("seed" in t for t in v) else v
+        for c, v in sorted(traces.items())
+    }
 
 
 def gather(source: Path, cfg: ReportConfig = ReportConfig(), replay: bool = True) -> Evidence:
@@ -587,7 +605,7 @@ def gather(source: Path, cfg: ReportConfig = ReportConfig(), replay: bool = True
         return read_data(source, cfg)
     from emorl.experiments.inertia import traces_inertia
 
-    trials = load_results(source)
+    trials = in_order(load_results(source))
     if not replay:
         return Evidence(source.name, trials, {})
     finished = [(r, trial_folder(source, r)) for r in trials if "summary" in r]
@@ -603,7 +621,7 @@ def gather(source: Path, cfg: ReportConfig = ReportConfig(), replay: bool = True
             counts = traces_inertia([f for _, f in recorded], cfg.settled_fraction)
             seeds = [seed for seed, _ in recorded]
             traces[condition] = [{"seed": seed, **c} for seed, c in zip(seeds, counts, strict=True)]
-    return Evidence(source.name, trials, traces, tuple(sorted(kernels)))
+    return Evidence(source.name, trials, _traces_in_order(traces), tuple(sorted(kernels)))
 
 
 UNRECORDED_KERNELS = "unrecorded"
@@ -645,10 +663,9 @@ def gather_parts(sources: list[Path], cfg: ReportConfig = ReportConfig()) -> Evi
                     " be merged; write its data file again with emorl report --data"
                 )
             traces.setdefault(condition, []).extend(counts)
-    trials = [item for items in by_condition.values()
-              for item in sorted(items.values(), key=lambda i: int(i["seed"]))]  # fmt: skip
-    traces = {c: sorted(v, key=lambda t: int(t["seed"])) for c, v in traces.items()}
-    names = list(dict.fromkeys(part.name for part in parts))
+    trials = in_order([item for items in by_condition.values() for item in items.values()])
+    traces = _traces_in_order(traces)
+    names = sorted({part.name for part in parts})
     kernels = sorted({k for part in parts for k in part.kernels})
     if any(not p.kernels and any("summary" in t for t in p.trials) for p in parts):
         kernels.append(UNRECORDED_KERNELS)  # a part written before data files named them
@@ -729,7 +746,7 @@ def read_data(path: Path, cfg: ReportConfig) -> Evidence:
     items += [dict(f) for f in failed]
     kernels = tuple(data.get("numeric_kernels", ()))
     name = str(data.get("name", path.stem))
-    return Evidence(name, items, dict(data.get("traces", {})), kernels)
+    return Evidence(name, in_order(items), _traces_in_order(dict(data.get("traces", {}))), kernels)
 
 
 def _kernels_note(kernels: tuple[str, ...]) -> str:
