@@ -123,3 +123,31 @@ def test_each_robot_runs_its_own_behaviour_with_its_own_gains():
         for k, behaviours in enumerate(alone):
             one = {key: value[k : k + 1] for key, value in obs.items()}
             assert np.array_equal(commands[k], behaviours.act(chosen[k : k + 1], one)[0])
+
+
+def test_the_cone_the_corner_turn_and_the_search_speed_are_config():
+    """The numbers the behaviours were written with are fields: changing one changes the
+    commands the way its docstring says."""
+    env, _ = setup()
+    rules = env.task.rules
+    facts = (rules.sensor_angles, rules.full_speed, rules.ir.max_counts, rules.light.dark,
+             rules.light.bright)  # fmt: skip
+    full = rules.full_speed
+    wall = Behaviours([BehaviourConfig(wall_search_speed=0.25)], *facts)
+    searching = wall.act(np.array([WALL]), {"ir": np.zeros((1, 8))})
+    assert np.allclose(searching, [[0.25 * full, 0.25 * full]])
+    # A wall straight ahead of the front sensors: a corner, turned on the spot.
+    front = np.zeros((1, 8))
+    front[0, wall.front] = 900.0
+    for turn in (0.8, 0.3):
+        at_corner = Behaviours([BehaviourConfig(wall_corner_turn=turn)], *facts)
+        left, right = at_corner.act(np.array([WALL]), {"ir": front})[0]
+        assert np.isclose(left, -right) and np.isclose(abs(left), turn * full)
+    # An obstacle off to one side: ahead in a wide cone (turn on the spot), behind in a
+    # narrow one (drive away from it).
+    side = np.zeros((1, 8))
+    side[0, wall.left[np.argmax(wall.sin[wall.left])]] = 900.0
+    for cone, moves in ((np.pi / 2 + 0.2, False), (0.1, True)):
+        avoid = Behaviours([BehaviourConfig(avoid_ahead=cone)], *facts)
+        left, right = avoid.act(np.array([AVOID]), {"ir": side})[0]
+        assert (left + right > 1e-9) == moves, (cone, left, right)

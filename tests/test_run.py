@@ -12,7 +12,7 @@ import pytest
 
 from emorl.cli import main
 from emorl.experiments import folders, kernels, records
-from emorl.experiments.config import RunConfig, replace
+from emorl.experiments.config import RunConfig, from_dict, replace, to_dict
 from emorl.experiments.run import run
 from emorl.options import parse
 
@@ -265,8 +265,8 @@ def test_overwrite_replaces_a_run_only_once_the_new_one_has_finished(tmp_path):
     before = {p.name: p.read_bytes() for p in out.iterdir() if p.is_file()}
     with pytest.raises(SystemExit) as stop:
         main(["run", "--quick", "--quick-duration", "2", "--no-progress", "--no-figures",
-              "--out", str(out), "--overwrite", "--task.spawn-clearance", "10"])  # fmt: skip
-    assert "lower task.spawn_clearance" in str(stop.value.code)
+              "--out", str(out), "--overwrite", "--task.spawn-margin", "10"])  # fmt: skip
+    assert "lower task.spawn_margin" in str(stop.value.code)
     assert {p.name: p.read_bytes() for p in out.iterdir() if p.is_file()} == before
     run(replace(RunConfig(), {**base, "seed": 3, "overwrite": True}))
     assert records.read_json(out / folders.CONFIG_FILE)["seed"] == 3
@@ -368,3 +368,14 @@ def test_a_physics_blow_up_is_one_line_naming_its_likely_cause(tmp_path):
     assert len(lines) == 1, result.stderr
     assert "blew up" in lines[0] and "actuator 'left'" in lines[0]
     assert "Euler" in lines[0] and "lower kv" in lines[0]
+
+
+def test_an_old_config_with_a_renamed_field_names_what_replaces_it(tmp_path):
+    """A config.json written before `task.spawn_clearance` became `task.spawn_margin` is
+    refused in one line that names the new field, not as an unknown field."""
+    path = tmp_path / "config.json"
+    records.write_json(path, to_dict(RunConfig()))
+    tree = records.read_json(path)
+    tree["task"]["spawn_clearance"] = tree["task"].pop("spawn_margin") + 0.0275
+    with pytest.raises(ValueError, match=r"spawn_clearance' is gone: use task\.spawn_margin"):
+        from_dict(tree)

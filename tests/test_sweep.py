@@ -189,7 +189,7 @@ def test_conditions_whose_names_escape_alike_get_their_own_folders(tmp_path):
 def test_a_sweep_whose_every_trial_fails_says_so_and_exits_non_zero(tmp_path):
     out = tmp_path / "all-failed"
     args = ["sweep", "--out", str(out), "--grid", "mind.controller.selection=random,arbiter",
-            "--set", *TINY, "task.spawn_clearance=10", "--seeds", "1", "--backend", "serial",
+            "--set", *TINY, "task.spawn_margin=10", "--seeds", "1", "--backend", "serial",
             "--no-progress", "--no-report"]  # fmt: skip
     with pytest.raises(SystemExit) as stop:
         main(args)

@@ -152,10 +152,19 @@ def _coerce(path: str, kind: Any, value: Any) -> Any:
     return value
 
 
+RENAMED = {
+    "task.spawn_clearance": "task.spawn_margin, the gap beyond the chassis radius "
+    "(the old 0.06 m from the centre is 0.0325 m)",
+}
+"""Fields that were renamed, with what replaces them: an old config.json names the fix."""
+
+
 def replace(config: Any, changes: dict[str, Any]) -> Any:
     """A copy of a config with fields replaced by dotted path, each value checked."""
     paths = field_paths(type(config))
     for path in changes:
+        if path in RENAMED:
+            raise ValueError(f"config field {path!r} is gone: use {RENAMED[path]}")
         if path not in paths:
             close = [p for p in paths if p.split(".")[-1] == path.split(".")[-1]]
             hint = f"; did you mean {close[0]}" if close else ""

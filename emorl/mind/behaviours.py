@@ -41,6 +41,9 @@ class BehaviourConfig:
     avoid_turn: float = 1.0
     """Turn rate (fraction of full speed) when turning away from an obstacle ahead, and
     the steering gain (per radian) when moving away from one behind."""
+    avoid_ahead: float = np.pi / 2
+    """Half-angle (rad) of the cone, about the heading, in which an obstacle counts as
+    ahead: avoidance turns on the spot from it; outside, it drives away from it."""
     light_level: float = 0.1
     """Light level (0 dark .. 1 brightest) above which a lamp counts as seen: twice the
     +-5 % light noise at dark, so noise alone never looks like a lamp."""
@@ -60,6 +63,10 @@ class BehaviourConfig:
     """Front IR counts at which wall following turns away on the spot (a corner)."""
     wall_speed: float = 0.8
     """Fraction of full speed while following a wall."""
+    wall_corner_turn: float = 0.8
+    """Turn rate (fraction of full speed) on the spot at a corner, away from the wall."""
+    wall_search_speed: float = 1.0
+    """Fraction of full speed straight ahead while no wall is sensed, to find one."""
 
     def __post_init__(self):
         for field in dataclasses.fields(self):
@@ -142,7 +149,7 @@ class Behaviours:
         """
         xp, ir = namespace(obs["ir"]), obs["ir"]
         bearing = self._bearing(ir / self.ir_max)  # where the obstacles are
-        ahead = xp.abs(bearing) < np.pi / 2
+        ahead = xp.abs(bearing) < self.avoid_ahead
         away = xp.atan2(-xp.sin(bearing), -xp.cos(bearing))
         seen = self.obstacle_seen(ir)
         forward = xp.where(seen & ~ahead, self.avoid_speed, 0.0)
@@ -159,7 +166,7 @@ class Behaviours:
         return xp.where(seen, forward, 0.0), xp.where(seen, self.seek_turn * bearing, 0.0)
 
     def wall(self, obs: Mapping[str, Any]) -> tuple[Any, Any]:
-        """Full speed ahead until a wall is found, then keep it at a set distance."""
+        """Straight ahead until a wall is found, then keep it at a set distance."""
         xp, ir = namespace(obs["ir"]), obs["ir"]
         left = xp.max(xp.take(ir, self.left, axis=1), axis=1)
         right = xp.max(xp.take(ir, self.right, axis=1), axis=1)
@@ -167,7 +174,7 @@ class Behaviours:
         side = xp.where(left >= right, 1.0, -1.0)  # follow the wall on the nearer side
         error = xp.where(side > 0.0, left, right) - self.wall_counts
         # At a corner, turn away on the spot; along a wall, steer to hold the distance.
-        turn = xp.where(corner, -side * self.wall_speed, -side * self.wall_gain * error)
+        turn = xp.where(corner, -side * self.wall_corner_turn, -side * self.wall_gain * error)
         seen = self.obstacle_seen(ir)
-        forward = xp.where(seen, xp.where(corner, 0.0, self.wall_speed), 1.0)
+        forward = xp.where(seen, xp.where(corner, 0.0, self.wall_speed), self.wall_search_speed)
         return forward, xp.where(seen, turn, 0.0)

@@ -699,7 +699,7 @@ class Rig:
     # Placement ----------------------------------------------------------------
 
     def robot_radius(self) -> float:
-        return float(self.arena.model.geom_size[self.arena.layout.chassis_geom, 0])
+        return self.arena.robot_radius
 
     def sensor_height(self) -> float:
         """Height of the sensors above the floor with the robot at rest (m)."""

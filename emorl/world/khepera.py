@@ -467,6 +467,11 @@ class Arena:
         return float(np.min(np.abs(self.model.actuator_ctrlrange[:2])))
 
     @property
+    def robot_radius(self) -> float:
+        """Radius (m) of the chassis' collision cylinder."""
+        return float(self.model.geom_size[self.layout.chassis_geom, 0])
+
+    @property
     def floor_half_size(self) -> float:
         """Half the side of the floor plane: random poses are drawn inside it."""
         return float(self.model.geom_size[self.layout.floor_geom, 0])

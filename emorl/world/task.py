@@ -78,8 +78,9 @@ class TaskConfig:
     """Seconds an emptied lamp stays dark before it refills and relights."""
     odour_radius: float = 0.3
     """Distance (m) at which a releasing lamp's odour fades to nothing."""
-    spawn_clearance: float = 0.06
-    """Free distance (m) around a random pose: the robot's radius plus a margin."""
+    spawn_margin: float = 0.0325
+    """Free gap (m) between the chassis (its radius from the MJCF) and the nearest wall or
+    lamp, all round, at a random pose: 0.06 m from the centre for the 27.5 mm Khepera."""
     spawn_rays: int = 16
     """Directions checked for clearance when drawing a random pose."""
     randomise: Randomisation = Randomisation()
@@ -199,8 +200,10 @@ class Foraging:
         self.window_steps, self.refill_steps = steps("release_window"), steps("refill_time")
         """Clocks count whole control steps, so that 4 s and 60 s are exact at any dt."""
         for name in ("drain_idle", "drain_speed", "eating_rate", "eating_threshold",
-                     "lamp_capacity", "odour_radius", "spawn_clearance"):  # fmt: skip
+                     "lamp_capacity", "odour_radius"):  # fmt: skip
             setattr(self, name, per_robot(configs, name))
+        self.spawn_clearance = arena.robot_radius + per_robot(configs, "spawn_margin")
+        """(B,) free distance (m) from a random pose's centre to any wall or lamp."""
         self.lamp_pain = np.array([c.lamp_pain for c in configs])
         angles = np.linspace(0.0, 2.0 * np.pi, shared(configs, "spawn_rays"), endpoint=False)
         self._spawn_directions = np.stack([np.cos(angles), np.sin(angles), 0.0 * angles], 1)
@@ -294,7 +297,7 @@ class Foraging:
                 return
         raise ValueError(
             f"no pose with {self.spawn_clearance[robot]} m free all round found in "
-            f"{arena.source} after {SPAWN_ATTEMPTS} tries: lower task.spawn_clearance"
+            f"{arena.source} after {SPAWN_ATTEMPTS} tries: lower task.spawn_margin"
         )
 
     # ---- one control step -------------------------------------------------------------
