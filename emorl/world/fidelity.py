@@ -616,7 +616,7 @@ class Rig:
         """From rest at OPEN_FLOOR: (steps, 3) poses after the transient, heading unwrapped."""
         p = self.physics
         duration = TRANSIENT + WINDOW
-        reach = abs(max(left, right, key=abs)) * SPEED_UNIT * duration + self.robot_radius()
+        reach = abs(max(left, right, key=abs)) * SPEED_UNIT * duration + self.arena.robot_radius
         self._require_room(np.array([*OPEN_FLOOR, self.sensor_height()]), reach)
         p.place_robot(*OPEN_FLOOR, 0.0)
         p.rules.energy[:] = 1.0  # a run must not end in a starvation respawn
@@ -652,7 +652,7 @@ class Rig:
         phase driven on both wheels in turn, recorded step by step."""
         p = self.physics
         wall, look = self._wall_point(), np.array([np.cos(WALL_BEARING), np.sin(WALL_BEARING)])
-        radius = self.robot_radius()
+        radius = self.arena.robot_radius
         x, y = wall[:2] - (radius + STALL_GAP) * look
         p.place_robot(float(x), float(y), WALL_BEARING)
         p.rules.energy[:] = 1.0
@@ -698,9 +698,6 @@ class Rig:
 
     # Placement ----------------------------------------------------------------
 
-    def robot_radius(self) -> float:
-        return self.arena.robot_radius
-
     def sensor_height(self) -> float:
         """Height of the sensors above the floor with the robot at rest (m)."""
         return float(self.physics.sensor_frames()[0][LIGHT_SENSOR, 2])
@@ -718,7 +715,7 @@ class Rig:
         """Distance from a sensor to the robot's rim along its axis (m)."""
         position, axis = self.sensor_in_body(sensor)
         along = position @ axis
-        return float(-along + np.sqrt(along**2 - position @ position + self.robot_radius() ** 2))
+        return float(-along + np.sqrt(along**2 - position @ position + self.arena.robot_radius**2))
 
     def _room(self, point: np.ndarray) -> np.ndarray:
         """Distance to the nearest wall or lamp in ROOM_RAYS directions (-1: nothing)."""
@@ -772,7 +769,7 @@ class Rig:
         """Best clean count of the 8 sensors with IR_BEARING_LAMP at `bearing` (rad, robot
         frame), its surface IR_BEARING_GAP from the rim."""
         lamp = IR_BEARING_LAMP
-        radius = self.robot_radius()
+        radius = self.arena.robot_radius
         apart = radius + IR_BEARING_GAP + self.arena.lamp_radius(lamp)
 
         def room() -> None:  # nothing but the lamp in IR range of any bearing's pose
@@ -842,7 +839,7 @@ class Rig:
 
         def search() -> tuple[int, float]:
             position, axis = self.sensor_in_body(LIGHT_SENSOR)
-            need = max(d for d, _ in LIGHT_50W) + position @ axis + self.robot_radius()
+            need = max(d for d, _ in LIGHT_50W) + position @ axis + self.arena.robot_radius
             angles = np.linspace(0.0, 2.0 * np.pi, SIGHT_DIRECTIONS, endpoint=False)
             best = (0, 0, 0.0)  # fan width, lamp, direction
             for lamp in range(self.arena.n_lamps):
